@@ -1,0 +1,347 @@
+"""The one place that builds the plant and scene graph.
+
+``build_scene(builder, config)`` adds to a ``DiagramBuilder``: the LWR-III-like arm
+(models/sdf/lwr3.sdf, three torque-actuated joints), the five-pad tactile gripper welded
+to its flange (models/sdf/tactile_gripper.sdf) and the held object (ball.sdf or
+dumbbell.sdf), and returns a :class:`Scene` of named handles.
+
+Physics choices (measured on Drake 1.51, see shared DESIGN.md):
+
+* discrete SAP plant at ``config.time_step``, point contact, ``sap_near_rigid_threshold``
+  = 0 (the default 1.0 softens contact for light objects);
+* frictionless pad-object contact, so the load goes into the pads' normal forces and the
+  readings are linear in mass;
+* each pad's spring is its joint actuator run as a PD controller (implicit in SAP, stable
+  when stiff); the desired pad positions (the springs' rest positions) are pushed past the
+  object's surface so every pad is preloaded;
+* the object is held by an orientation-locked, translation-free mount: three passive
+  prismatic joints (x, y, z of the grasp frame) between the gripper and the object. A
+  frictionless cage transmits no torque to a sphere, so a free ball would spin without
+  bound under the dumbbell's hinge torques; the mount keeps the object's orientation that
+  of the hand while leaving its translation to the pads alone (the pads carry all of the
+  object's force; the mount carries only torque). For the ball this adds the sphere's tiny
+  rotational inertia (1e-5 of a kg m^2 scale) to the hand, as a ball gripped with friction
+  would. The mount's joint coordinates are the object's displacement from the grasp centre.
+
+Mass: ``set_object_mass`` is the only place a parameter changes; a mass below
+``config.mass_floor`` (1e-6 by default; zero is singular) is raised to it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import (
+    ModelInstanceIndex,
+    PdControllerGains,
+    PrismaticJoint,
+    RevoluteJoint,
+    RigidBody,
+    SpatialInertia,
+)
+from pydrake.geometry import SceneGraph
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Context, DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from drake_tactile.config import TASKS, SceneConfig, dump_config
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / "models" / "sdf"
+"""Where the SDF models live (``package://drake_tactile/...``)."""
+
+ARM_JOINTS = ("lwr_joint_1", "lwr_joint_2", "lwr_joint_4")
+"""The three active joints: base yaw, shoulder pitch, elbow pitch."""
+PAD_NAMES = ("pad_palm", "pad_finger_1", "pad_finger_2", "pad_finger_3", "pad_finger_4")
+MOUNT_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+GRASP_FRAME = "grasp_center"
+
+_OBJECT_FILES = {"ball": "ball.sdf", "dumbbell": "dumbbell.sdf"}
+_OBJECT_BODIES = {"ball": ("ball",), "dumbbell": ("held_ball", "swing_ball")}
+
+
+def check_task(task: str) -> str:
+    """Returns ``task`` if known, else raises ``ValueError`` naming the valid ones."""
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
+    return task
+
+
+def model_url(filename: str) -> str:
+    """``package://drake_tactile/<filename>``, after checking that the file exists."""
+    path = MODELS_DIR / filename
+    if not path.is_file():
+        raise FileNotFoundError(f"model file not found: {path}")
+    return f"package://drake_tactile/{filename}"
+
+
+def plant_config(config: SceneConfig) -> MultibodyPlantConfig:
+    """The plant settings that keep the pads linear in mass (module docstring)."""
+    return MultibodyPlantConfig(
+        time_step=config.time_step,
+        contact_model="point",
+        discrete_contact_approximation="sap",
+        sap_near_rigid_threshold=0.0,
+    )
+
+
+@dataclass
+class Scene:
+    """Handles into the plant built by :func:`build_scene`."""
+
+    config: SceneConfig
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    arm: ModelInstanceIndex
+    gripper: ModelInstanceIndex
+    object: ModelInstanceIndex
+    arm_joints: list[RevoluteJoint]
+    pad_joints: list[PrismaticJoint]
+    mount_joints: list[PrismaticJoint]
+    object_bodies: list[RigidBody]
+    """Bodies that carry the context mass: (ball,) or (held_ball, swing_ball)."""
+    hinge: RevoluteJoint | None
+    ee_body: RigidBody
+    """The arm's end-effector link (the flange link the gripper is welded to)."""
+    pad_rest: np.ndarray
+    """Each pad's spring rest position (the PD target) [m]; reading s = q_pad - pad_rest."""
+    pad_axes_G: np.ndarray
+    """Unit pushing direction of each pad in the grasp frame G, rows (5, 3)."""
+
+    @property
+    def task(self) -> str:
+        return self.config.task
+
+    @property
+    def grasp_frame(self):
+        return self.plant.GetFrameByName(GRASP_FRAME, self.gripper)
+
+    def arm_positions(self, plant_context: Context) -> np.ndarray:
+        return np.array([j.get_angle(plant_context) for j in self.arm_joints])
+
+    def pad_positions(self, plant_context: Context) -> np.ndarray:
+        return np.array([j.get_translation(plant_context) for j in self.pad_joints])
+
+    def object_displacement(self, plant_context: Context) -> np.ndarray:
+        """The held object's displacement from the grasp centre, in the grasp frame [m]."""
+        return np.array([j.get_translation(plant_context) for j in self.mount_joints])
+
+    def pad_state_indices(self) -> np.ndarray:
+        """Indices of the pads' positions in the gripper instance's state vector."""
+        return np.array([j.position_start() for j in self.pad_joints]) - self.plant.GetJointByName(
+            PAD_NAMES[0] + "_joint", self.gripper
+        ).position_start()
+
+
+def _add_object_mount(plant: MultibodyPlant, gripper, obj, held_body: RigidBody) -> list[PrismaticJoint]:
+    """Three passive prismatic joints grasp frame -> x -> y -> z -> the held body."""
+    parent = plant.GetFrameByName(GRASP_FRAME, gripper)
+    joints = []
+    axes = list(MOUNT_AXES.items())
+    for i, (name, axis) in enumerate(axes):
+        if i < len(axes) - 1:
+            child_body = plant.AddRigidBody(f"object_mount_{name}", obj, SpatialInertia.Zero())
+            child = child_body.body_frame()
+        else:
+            child = held_body.body_frame()
+        joint = plant.AddJoint(
+            PrismaticJoint(f"object_mount_{name}", parent, child, np.array(axis), damping=0.0)
+        )
+        joints.append(joint)
+        parent = child
+    return joints
+
+
+def build_scene(builder: DiagramBuilder, config: SceneConfig | None = None) -> Scene:
+    """Adds the plant and scene graph to ``builder`` and returns the scene's handles.
+
+    The pads' desired-state input is connected to a constant source holding the springs'
+    rest positions (an actuator whose desired state is unconnected is silently disarmed).
+    The arm's actuation input port is left for the caller to connect.
+    """
+    config = config or SceneConfig()
+    check_task(config.task)
+    if not (config.pad_stiffness > 0 and config.pad_damping >= 0 and config.finger_preload > 0):
+        raise ValueError("pad_stiffness and finger_preload must be > 0, pad_damping >= 0")
+    plant, scene_graph = AddMultibodyPlant(plant_config(config), builder)
+    parser = Parser(plant)
+    parser.package_map().Add("drake_tactile", str(MODELS_DIR))
+    (arm,) = parser.AddModels(url=model_url("lwr3.sdf"))
+    (gripper,) = parser.AddModels(url=model_url("tactile_gripper.sdf"))
+    (obj,) = parser.AddModels(url=model_url(_OBJECT_FILES[config.task]))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("lwr_link_0", arm), RigidTransform())
+    plant.WeldFrames(
+        plant.GetFrameByName("flange", arm), plant.GetFrameByName("gripper_palm", gripper), RigidTransform()
+    )
+    object_bodies = [plant.GetBodyByName(n, obj) for n in _OBJECT_BODIES[config.task]]
+    mount_joints = _add_object_mount(plant, gripper, obj, object_bodies[0])
+
+    pad_joints = [plant.GetJointByName(n + "_joint", gripper) for n in PAD_NAMES]
+    # Pad pushing directions: translation_axis() is expressed in the joint frames, which
+    # coincide with the pad link frames at q = 0; the parent-side frame's fixed pose in the
+    # palm takes the axis into the palm frame, and the grasp frame's pose into G.
+    R_PG = plant.GetFrameByName(GRASP_FRAME, gripper).GetFixedPoseInBodyFrame().rotation()
+    pad_axes_G = np.array(
+        [
+            R_PG.inverse().multiply(j.frame_on_parent().GetFixedPoseInBodyFrame().rotation().multiply(j.translation_axis()))
+            for j in pad_joints
+        ]
+    )
+
+    # Springs: PD actuators. Preload F_i is reached when the pad is pushed in by F_i/k_eff,
+    # k_eff = springs in series of the pad (kappa) and the point contact (k_c).
+    k_c = _combined_contact_stiffness(plant, scene_graph, pad_joints[0].child_body(), object_bodies[0])
+    k_eff = 1.0 / (1.0 / config.pad_stiffness + 1.0 / k_c)
+    preloads = np.array([2.0 * config.finger_preload] + [config.finger_preload] * 4)
+    pad_rest = preloads / k_eff
+    for j in pad_joints:
+        actuator = plant.GetJointActuatorByName(j.name(), gripper)
+        actuator.set_controller_gains(PdControllerGains(p=config.pad_stiffness, d=config.pad_damping))
+    plant.Finalize()
+    hinge = plant.GetJointByName("hinge", obj) if config.task == "dumbbell" else None
+
+    rest = builder.AddNamedSystem(
+        "pad_spring_rest", ConstantVectorSource(np.concatenate([pad_rest, np.zeros(len(PAD_NAMES))]))
+    )
+    builder.Connect(rest.get_output_port(), plant.get_desired_state_input_port(gripper))
+
+    scene = Scene(
+        config=config,
+        plant=plant,
+        scene_graph=scene_graph,
+        arm=arm,
+        gripper=gripper,
+        object=obj,
+        arm_joints=[plant.GetJointByName(n, arm) for n in ARM_JOINTS],
+        pad_joints=pad_joints,
+        mount_joints=mount_joints,
+        object_bodies=object_bodies,
+        hinge=hinge,
+        ee_body=plant.GetBodyByName("lwr_link_7", arm),
+        pad_rest=pad_rest,
+        pad_axes_G=pad_axes_G,
+    )
+    return scene
+
+
+def _combined_contact_stiffness(plant: MultibodyPlant, scene_graph: SceneGraph, body_a, body_b) -> float:
+    """Point-contact stiffness between two bodies' collision geometries (in series, as Drake
+    combines them), read from their proximity properties."""
+    inspector = scene_graph.model_inspector()
+
+    def stiffness(body) -> float:
+        (gid,) = plant.GetCollisionGeometriesForBody(body)
+        return inspector.GetProximityProperties(gid).GetProperty("material", "point_contact_stiffness")
+
+    k_a, k_b = stiffness(body_a), stiffness(body_b)
+    return k_a * k_b / (k_a + k_b)
+
+
+def object_mass(scene: Scene, plant_context: Context) -> float:
+    """The object's total mass in ``plant_context``."""
+    return float(sum(b.get_mass(plant_context) for b in scene.object_bodies))
+
+
+def set_object_mass(scene: Scene, plant_context: Context, mass: float) -> float:
+    """Sets the held object's total mass (the hidden context) in ``plant_context``.
+
+    The only place a parameter changes during a trial. A dumbbell's mass is split equally
+    between its balls. Masses below ``scene.config.mass_floor`` are raised to it (a zero mass
+    is singular in Drake); each ball's rotational inertia scales with its mass.
+    Returns the total mass actually set. Negative or non-finite masses raise ``ValueError``.
+    """
+    mass = float(mass)
+    if not np.isfinite(mass) or mass < 0.0:
+        raise ValueError(f"object mass must be finite and >= 0, got {mass!r}")
+    per_body = max(mass, scene.config.mass_floor) / len(scene.object_bodies)
+    for body in scene.object_bodies:
+        body.SetMass(plant_context, per_body)
+    return per_body * len(scene.object_bodies)
+
+
+def place_object(scene: Scene, plant_context: Context) -> None:
+    """Puts the object at the grasp centre at rest, each pad touching it at its preload
+    penetration (a good start for :func:`settle`); a dumbbell's hinge at 0."""
+    plant = scene.plant
+    k_c = _combined_contact_stiffness(plant, scene.scene_graph, scene.pad_joints[0].child_body(), scene.object_bodies[0])
+    preload = scene.pad_rest / (1.0 / scene.config.pad_stiffness + 1.0 / k_c)
+    for joint, f in zip(scene.pad_joints, preload):
+        joint.set_translation(plant_context, f / k_c)
+        joint.set_translation_rate(plant_context, 0.0)
+    for joint in scene.mount_joints:
+        joint.set_translation(plant_context, 0.0)
+        joint.set_translation_rate(plant_context, 0.0)
+    if scene.hinge is not None:
+        scene.hinge.set_angle(plant_context, 0.0)
+        scene.hinge.set_angular_rate(plant_context, 0.0)
+
+
+def hanging_hinge_angle(scene: Scene, plant_context: Context) -> float:
+    """The dumbbell hinge angle at which the bar hangs along gravity, for the hand's pose
+    in ``plant_context`` (angle 0 puts the bar along the grasp frame's +x; the hinge turns
+    about the grasp frame's +y, taking +x towards -z)."""
+    R_WG = scene.grasp_frame.CalcPoseInWorld(plant_context).rotation()
+    d = R_WG.inverse().multiply(np.array([0.0, 0.0, -1.0]))
+    return float(np.arctan2(-d[2], d[0]))
+
+
+_SETTLE_RIGS: dict[str, tuple] = {}
+
+
+def _settle_rig(config: SceneConfig):
+    """A private scene + simulator per distinct config (built once, ~50 ms)."""
+    key = dump_config(config)
+    if key not in _SETTLE_RIGS:
+        builder = DiagramBuilder()
+        scene = build_scene(builder, dataclasses.replace(config))
+        diagram = builder.Build()
+        _SETTLE_RIGS[key] = (scene, diagram, Simulator(diagram))
+    return _SETTLE_RIGS[key]
+
+
+def settled_state(config: SceneConfig, q_arm, mass: float, *, tol: float = 1e-6) -> np.ndarray:
+    """The plant state with the arm held still at ``q_arm`` and the pads, the object (and a
+    dumbbell's swinging ball) come to rest under gravity at ``mass``.
+
+    Runs a private copy of the scene (arm joints locked) in 10 ms chunks until every speed
+    is below ``tol`` (m/s, rad/s) or ``config.settle_time`` has passed.
+    """
+    scene, diagram, simulator = _settle_rig(config)
+    plant = scene.plant
+    context = simulator.get_mutable_context()
+    diagram.SetDefaultContext(context)
+    context.SetTime(0.0)
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    set_object_mass(scene, plant_context, mass)
+    for joint, q in zip(scene.arm_joints, np.asarray(q_arm, dtype=float)):
+        joint.set_angle(plant_context, q)
+        joint.set_angular_rate(plant_context, 0.0)
+        joint.Lock(plant_context)
+    place_object(scene, plant_context)
+    if scene.hinge is not None:
+        scene.hinge.set_angle(plant_context, hanging_hinge_angle(scene, plant_context))
+    simulator.Initialize()
+    chunk = 0.01
+    while context.get_time() < config.settle_time - 1e-12:
+        simulator.AdvanceTo(context.get_time() + chunk)
+        if np.max(np.abs(plant.GetVelocities(plant_context))) < tol:
+            break
+    x = plant.GetPositionsAndVelocities(plant_context).copy()
+    for joint in scene.arm_joints:
+        joint.Unlock(plant_context)
+    x[plant.num_positions():] = np.where(np.abs(x[plant.num_positions():]) < tol, 0.0, x[plant.num_positions():])
+    return x
+
+
+def settle(scene: Scene, plant_context: Context, q_arm) -> np.ndarray:
+    """Brings pads and object to rest before a trial: sets ``plant_context`` to the
+    :func:`settled_state` of the arm at ``q_arm`` with the mass already in the context."""
+    x = settled_state(scene.config, q_arm, object_mass(scene, plant_context))
+    scene.plant.SetPositionsAndVelocities(plant_context, x)
+    return x

@@ -1,0 +1,1 @@
+"""LeafSystems of drake_tactile, one per module."""
