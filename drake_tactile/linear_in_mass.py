@@ -1,0 +1,152 @@
+"""Linear-in-mass models from two regressors learned at labelled masses.
+
+Pure numerics (no Drake). Paper (Hoffmann et al. 2007) eq. 9 and eq. 14:
+a quantity y (joint torques, or tactile sensor values) is affine in the held
+object's mass m,
+
+    y(x, m) = g(x) + m h(x),                                        (9), (14)
+
+where x = (q, v, vdot). Two regressors y1(x), y2(x) trained at the labelled
+masses m1 < m2 give
+
+    h = (y2 - y1) / (m2 - m1),     g = y1 - m1 h.
+
+Observation variance (the Kalman filter's diagonal Sigma, eqs. 10-11)
+---------------------------------------------------------------------
+Each regressor also returns a per-output confidence bound c (std-like, as
+LWPR's ``predict(X, return_conf=True)``). Treat y1 ~ N(mu1, c1^2) and
+y2 ~ N(mu2, c2^2) as independent. With lambda = (m - m1) / (m2 - m1) the model
+is the linear inter-/extrapolation
+
+    y(m) = g + m h = (1 - lambda) y1 + lambda y2,
+
+so, per output j,
+
+    Sigma_jj(x, m) = (1 - lambda)^2 c1_j^2 + lambda^2 c2_j^2 + noise_var_j,
+
+where noise_var is the variance of the measurement noise on the observation
+itself (scalar, or one value per output). At m = m1 this is c1^2 + noise_var,
+at m = m2 it is c2^2 + noise_var; between the masses it is smaller than
+either bound alone (averaging), outside it grows quadratically
+(extrapolation). The covariance between outputs is ignored (Sigma diagonal).
+"""
+
+import numpy as np
+
+
+def _predict_one(reg, x):
+    """(y, conf) for one sample x (1-D), using ``predict_one`` if present."""
+    if hasattr(reg, "predict_one"):
+        y, c = reg.predict_one(x)
+        return np.asarray(y, dtype=float).ravel(), np.asarray(
+            c, dtype=float).ravel()
+    y, c = reg.predict(x[None, :], return_conf=True)
+    return np.asarray(y, dtype=float)[0], np.asarray(c, dtype=float)[0]
+
+
+def _input_dim(reg):
+    for name in ("n_in", "n_features_in_"):
+        value = getattr(reg, name, None)
+        if value is not None:
+            return int(value)
+    return None
+
+
+class LinearInMassModel:
+    """y(x, m) = g(x) + m h(x) from regressors ``reg1`` at m1 and ``reg2`` at m2.
+
+    Args:
+        reg1, reg2: regressors with ``predict(X, return_conf=True) -> (Y, C)``,
+            X of shape (n, n_in), Y and C of shape (n, n_out), C a std-like
+            confidence bound per output; ``predict_one(x) -> (y, c)`` is used
+            when available (faster for single samples).
+        m1, m2: the labelled training masses, finite, m1 < m2 (kg in the
+            project's units).
+        noise_var: variance of the measurement noise on the observed y
+            (scalar or length n_out), added to Sigma; >= 0.
+        n_in: input dimension; taken from ``reg.n_in`` or
+            ``reg.n_features_in_`` if omitted.
+
+    Attributes: ``n_in``, ``n_out``, ``m1``, ``m2``, ``noise_var`` (array).
+    """
+
+    def __init__(self, reg1, reg2, m1, m2, noise_var=0.0, n_in=None):
+        m1, m2 = float(m1), float(m2)
+        if not (np.isfinite(m1) and np.isfinite(m2)):
+            raise ValueError(f"m1, m2 must be finite, got {m1}, {m2}")
+        if not m1 < m2:
+            raise ValueError(f"need m1 < m2, got m1={m1}, m2={m2}")
+        for name, reg in (("reg1", reg1), ("reg2", reg2)):
+            if not hasattr(reg, "predict"):
+                raise ValueError(f"{name} has no predict(X, return_conf=True)")
+        if n_in is None:
+            d1, d2 = _input_dim(reg1), _input_dim(reg2)
+            if d1 is None and d2 is None:
+                raise ValueError(
+                    "cannot infer the input dimension: pass n_in, or give the "
+                    "regressors an n_in / n_features_in_ attribute")
+            if d1 is not None and d2 is not None and d1 != d2:
+                raise ValueError(f"regressor input dims differ: {d1} vs {d2}")
+            n_in = d1 if d1 is not None else d2
+        self.n_in = int(n_in)
+        if self.n_in < 1:
+            raise ValueError(f"n_in must be >= 1, got {n_in}")
+        self.reg1, self.reg2, self.m1, self.m2 = reg1, reg2, m1, m2
+        # Probe the output dimension once at x = 0.
+        y1, c1, y2, c2 = self._raw(np.zeros(self.n_in))
+        self.n_out = y1.size
+        noise_var = np.asarray(noise_var, dtype=float)
+        if noise_var.ndim == 0:
+            noise_var = np.full(self.n_out, float(noise_var))
+        if noise_var.shape != (self.n_out,):
+            raise ValueError(
+                f"noise_var must be a scalar or length {self.n_out}, got "
+                f"shape {noise_var.shape}")
+        if not np.all(np.isfinite(noise_var)) or np.any(noise_var < 0):
+            raise ValueError(f"noise_var must be finite and >= 0: {noise_var}")
+        self.noise_var = noise_var
+
+    def _raw(self, x):
+        x = np.asarray(x, dtype=float).ravel()
+        if x.size != self.n_in:
+            raise ValueError(f"x must have {self.n_in} entries, got {x.size}")
+        y1, c1 = _predict_one(self.reg1, x)
+        y2, c2 = _predict_one(self.reg2, x)
+        if not (y1.shape == c1.shape == y2.shape == c2.shape):
+            raise ValueError(
+                "regressors disagree on output shape: "
+                f"{y1.shape}, {c1.shape}, {y2.shape}, {c2.shape}")
+        return y1, c1, y2, c2
+
+    def components(self, x):
+        """(g, h, c1, c2) at x: one prediction per regressor."""
+        y1, c1, y2, c2 = self._raw(x)
+        h = (y2 - y1) / (self.m2 - self.m1)
+        g = y1 - self.m1 * h
+        return g, h, c1, c2
+
+    def variance_from_conf(self, c1, c2, m):
+        """Sigma diagonal at mass m from the two confidence bounds (module doc)."""
+        lam = (float(m) - self.m1) / (self.m2 - self.m1)
+        return ((1.0 - lam) ** 2 * np.square(c1) + lam ** 2 * np.square(c2)
+                + self.noise_var)
+
+    def evaluate(self, x):
+        """(g, h) at x, each of length n_out."""
+        g, h, _, _ = self.components(x)
+        return g, h
+
+    def variance(self, x, m):
+        """Sigma diagonal (length n_out) at x and mass m."""
+        _, _, c1, c2 = self.components(x)
+        return self.variance_from_conf(c1, c2, m)
+
+    def predict(self, x, m):
+        """y = g(x) + m h(x) at one point x."""
+        g, h = self.evaluate(x)
+        return g + float(m) * h
+
+    def evaluate_all(self, x, m):
+        """(g, h, Sigma diagonal at m) from a single prediction per regressor."""
+        g, h, c1, c2 = self.components(x)
+        return g, h, self.variance_from_conf(c1, c2, m)
