@@ -1,0 +1,156 @@
+"""Discrete Kalman filter for the held object's mass, paper eqs. 10-11.
+
+Observation model (eq. 9 or eq. 14): y = g(x) + m h(x) + noise, noise ~
+N(0, Sigma), Sigma diagonal; random-walk transition m_{t+1} = m_t + eps,
+eps ~ N(0, Omega) (eqs. 6-7). With P = Q_t + Omega the update is
+
+    m_{t+1} = (h' Sigma^-1 (y - g) + m_t / P) / (1/P + h' Sigma^-1 h)   (10)
+    Q_{t+1} = (1/P + h' Sigma^-1 h)^-1                                  (11)
+
+Ports (n = n_obs):
+    inputs:   observation    (n)  the torque actually applied [N m] (dynamics
+                                  pathway) or the measured sensor values
+                                  (tactile pathway), for the sample at the
+                                  measured x
+              g, h           (n)  from a TorqueMap / SensorMap at the measured x
+              variance       (n)  Sigma diagonal (same map's ``variance``)
+    outputs:  mass           (1)  m_t, from state
+              mass_variance  (1)  Q_t, from state
+
+Discrete state [m, Q], updated every ``time_step`` seconds by a periodic
+discrete update. The outputs depend on the state only (no direct
+feedthrough), so the estimate can close a loop through the maps: the mass
+updated at t_k feeds the feed-forward torque computed at t_{k+1}.
+With ``skip_first`` the first update happens at t = time_step, not at t = 0
+(the step measurement has no completed step at t = 0).
+
+Guards: a non-finite input raises RuntimeError; a variance <= 0 raises
+RuntimeError unless ``var_floor`` > 0 is given, in which case Sigma is
+clipped from below at var_floor. ``m_floor`` (optional) clips the mass
+estimate from below after each update (Q is unaffected).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pydrake.systems.framework import LeafSystem
+
+
+@dataclass
+class KalmanConfig:
+    """Kalman mass-estimator knobs: initial mean m0, initial variance Q0,
+    transition noise Omega (paper 6.4: 1e-9)."""
+    m0: float = 0.0175
+    Q0: float = 1e-2
+    Omega: float = 1e-9
+
+
+def kalman_mass_update(m, Q, y, g, h, var, Omega):
+    """One step of eqs. 10-11; returns (m_next, Q_next). Arrays of length n."""
+    P = Q + Omega
+    w = h / var                      # Sigma^-1 h (Sigma diagonal)
+    info = 1.0 / P + float(w @ h)    # 1/P + h' Sigma^-1 h
+    m_next = (float(w @ (y - g)) + m / P) / info
+    return m_next, 1.0 / info
+
+
+class KalmanMassEstimator(LeafSystem):
+    """Mass estimate from y = g + m h (eqs. 10-11); ports in module doc.
+
+    Args:
+        n_obs: observation size (3 joint torques, or 5 sensor pads).
+        time_step: update period [s] (1 ms in the paper).
+        m0, Q0: initial mean and variance (Q0 > 0).
+        Omega: transition-noise variance per step (>= 0).
+        skip_first: no update at t = 0 (first at t = time_step).
+        m_floor: optional lower clip for the estimate (None: none).
+        var_floor: optional lower clip for Sigma (None: Sigma <= 0 is an
+            error).
+    """
+
+    def __init__(self, n_obs, time_step=1e-3, m0=KalmanConfig.m0,
+                 Q0=KalmanConfig.Q0, Omega=KalmanConfig.Omega,
+                 skip_first=True, m_floor=None, var_floor=None):
+        super().__init__()
+        n_obs = int(n_obs)
+        if n_obs < 1:
+            raise ValueError(f"n_obs must be >= 1, got {n_obs}")
+        if not (np.isfinite(time_step) and time_step > 0):
+            raise ValueError(f"time_step must be > 0, got {time_step}")
+        if not (np.isfinite(m0) and np.isfinite(Q0) and Q0 > 0):
+            raise ValueError(f"need finite m0 and Q0 > 0, got {m0}, {Q0}")
+        if not (np.isfinite(Omega) and Omega >= 0):
+            raise ValueError(f"Omega must be finite and >= 0, got {Omega}")
+        if var_floor is not None and not var_floor > 0:
+            raise ValueError(f"var_floor must be > 0 or None, got {var_floor}")
+        self._Omega = float(Omega)
+        self._m_floor = None if m_floor is None else float(m_floor)
+        self._var_floor = None if var_floor is None else float(var_floor)
+        self.time_step = float(time_step)
+
+        self.observation_port = self.DeclareVectorInputPort("observation",
+                                                            n_obs)
+        self.g_port = self.DeclareVectorInputPort("g", n_obs)
+        self.h_port = self.DeclareVectorInputPort("h", n_obs)
+        self.variance_port = self.DeclareVectorInputPort("variance", n_obs)
+
+        self._state_index = self.DeclareDiscreteState(
+            np.array([float(m0), float(Q0)]))
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self.time_step,
+            offset_sec=self.time_step if skip_first else 0.0,
+            update=self._update)
+
+        state_only = {self.xd_ticket()}
+        self.mass_port = self.DeclareVectorOutputPort(
+            "mass", 1, self._calc_mass, prerequisites_of_calc=state_only)
+        self.mass_variance_port = self.DeclareVectorOutputPort(
+            "mass_variance", 1, self._calc_mass_variance,
+            prerequisites_of_calc=state_only)
+
+    @classmethod
+    def from_config(cls, n_obs, config: KalmanConfig, time_step=1e-3,
+                    **kwargs):
+        return cls(n_obs, time_step=time_step, m0=config.m0, Q0=config.Q0,
+                   Omega=config.Omega, **kwargs)
+
+    def set_initial(self, context, m0, Q0):
+        """Overwrite [m, Q] in a context (e.g. a new trial's prior)."""
+        if not Q0 > 0:
+            raise ValueError(f"Q0 must be > 0, got {Q0}")
+        context.get_mutable_discrete_state(self._state_index).SetFromVector(
+            [float(m0), float(Q0)])
+
+    def _update(self, context, discrete_state):
+        m, Q = context.get_discrete_state(self._state_index).value()
+        m, Q = float(m), float(Q)
+        y = self.observation_port.Eval(context)
+        g = self.g_port.Eval(context)
+        h = self.h_port.Eval(context)
+        var = self.variance_port.Eval(context)
+        for name, arr in (("observation", y), ("g", g), ("h", h),
+                          ("variance", var)):
+            if not np.all(np.isfinite(arr)):
+                raise RuntimeError(
+                    f"KalmanMassEstimator at t={context.get_time()}: "
+                    f"non-finite {name} input {arr}")
+        if self._var_floor is not None:
+            var = np.maximum(var, self._var_floor)
+        elif np.any(var <= 0):
+            raise RuntimeError(
+                f"KalmanMassEstimator at t={context.get_time()}: variance "
+                f"must be > 0, got {var} (set var_floor to clip)")
+        m_next, Q_next = kalman_mass_update(m, Q, y, g, h, var, self._Omega)
+        if self._m_floor is not None:
+            m_next = max(m_next, self._m_floor)
+        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
+            [m_next, Q_next])
+
+    def _calc_mass(self, context, output):
+        output.SetAtIndex(
+            0, context.get_discrete_state(self._state_index).GetAtIndex(0))
+
+    def _calc_mass_variance(self, context, output):
+        output.SetAtIndex(
+            0, context.get_discrete_state(self._state_index).GetAtIndex(1))

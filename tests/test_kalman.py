@@ -1,0 +1,148 @@
+"""KalmanMassEstimator alone: eqs. 10-11 by hand, convergence, guards."""
+
+import numpy as np
+import pytest
+
+from pydrake.systems.analysis import Simulator
+
+from drake_tactile.systems.kalman import KalmanConfig, KalmanMassEstimator
+
+
+def fix(system, context, y, g, h, var):
+    system.observation_port.FixValue(context, y)
+    system.g_port.FixValue(context, g)
+    system.h_port.FixValue(context, h)
+    system.variance_port.FixValue(context, var)
+
+
+def step(system, context):
+    """Apply one periodic discrete update in place; return (m, Q)."""
+    update = system.EvalUniquePeriodicDiscreteUpdate(context)
+    context.SetDiscreteState(update.value())
+    return (system.mass_port.Eval(context)[0],
+            system.mass_variance_port.Eval(context)[0])
+
+
+def test_ports_and_no_feedthrough():
+    system = KalmanMassEstimator(3)
+    names = [system.get_input_port(i).get_name() for i in range(4)]
+    assert names == ["observation", "g", "h", "variance"]
+    assert [system.get_output_port(i).get_name() for i in range(2)] == [
+        "mass", "mass_variance"]
+    assert not system.HasAnyDirectFeedthrough()
+    context = system.CreateDefaultContext()
+    cfg = KalmanConfig()
+    assert (cfg.m0, cfg.Q0, cfg.Omega) == (0.0175, 1e-2, 1e-9)
+    assert system.mass_port.Eval(context)[0] == cfg.m0
+    assert system.mass_variance_port.Eval(context)[0] == cfg.Q0
+
+
+def test_hand_recursion_three_steps():
+    # n = 2, h = [1, 2], Sigma = diag(1, 4) -> h' S^-1 h = 1 + 4/4 = 2;
+    # y - g = [2, 2] -> h' S^-1 (y - g) = 2 + 4/4 = 3.
+    # Q0 = Omega = 0.5, m0 = 0.
+    # t1: P = 1,     info = 1 + 2 = 3,        Q = 1/3,   m = 3/3 = 1
+    # t2: P = 5/6,   info = 6/5 + 2 = 16/5,   Q = 5/16,  m = (3 + 6/5)/(16/5)
+    #                                                      = 21/16
+    # t3: P = 13/16, info = 16/13 + 2 = 42/13, Q = 13/42,
+    #     m = (3 + (21/16)(16/13)) / (42/13) = 60/42 = 10/7
+    system = KalmanMassEstimator(2, m0=0.0, Q0=0.5, Omega=0.5)
+    context = system.CreateDefaultContext()
+    g = np.array([0.3, -0.7])
+    fix(system, context, g + [2.0, 2.0], g, [1.0, 2.0], [1.0, 4.0])
+    expected = [(1.0, 1 / 3), (21 / 16, 5 / 16), (10 / 7, 13 / 42)]
+    for m_hand, Q_hand in expected:
+        m, Q = step(system, context)
+        assert m == pytest.approx(m_hand, rel=1e-13)
+        assert Q == pytest.approx(Q_hand, rel=1e-13)
+
+
+def test_update_period():
+    for skip, offset in ((True, 2e-3), (False, 0.0)):
+        system = KalmanMassEstimator(2, time_step=2e-3, skip_first=skip)
+        attr = system.GetUniquePeriodicDiscreteUpdateAttribute()
+        assert (attr.period_sec(), attr.offset_sec()) == (2e-3, offset)
+
+
+def test_converges_and_matches_covariance_form():
+    # Synthetic tau = g + m h + noise along a "trajectory" of random g, h;
+    # Sigma = the true noise variance.
+    m_true, n, N = 0.012, 3, 1500
+    sigma = np.array([0.02, 0.01, 0.005])
+    rng = np.random.default_rng(42)
+    system = KalmanMassEstimator(n, m0=0.0175, Q0=1e-2, Omega=1e-9)
+    context = system.CreateDefaultContext()
+    m_ref, Q_ref = 0.0175, 1e-2   # second method: covariance-form filter
+    for _ in range(N):
+        g = rng.normal(size=n)
+        h = 5.0 * rng.normal(size=n)
+        y = g + m_true * h + sigma * rng.standard_normal(n)
+        fix(system, context, y, g, h, sigma ** 2)
+        m, Q = step(system, context)
+        P = Q_ref + 1e-9
+        S = P * np.outer(h, h) + np.diag(sigma ** 2)
+        K = P * np.linalg.solve(S, h)          # gain, S symmetric
+        m_ref = m_ref + K @ (y - g - m_ref * h)
+        Q_ref = P - P * (K @ h)
+    assert m == pytest.approx(m_ref, rel=1e-8)
+    assert Q == pytest.approx(Q_ref, rel=1e-6)
+    # Converged: within 4 posterior std of the truth, and that bound is
+    # tight (below 10 % of the mass; with Omega = 1e-9 the steady state is
+    # Q ~ sqrt(Omega / h'S^-1h) ~ 3e-8) so the assertion can fail.
+    assert abs(m - m_true) < 4 * np.sqrt(Q)
+    assert 4 * np.sqrt(Q) < 0.1 * m_true
+    assert abs(m - 0.0175) > 100 * abs(m - m_true)   # moved off the prior
+
+
+def test_skip_first_in_simulation():
+    # Fixed inputs; dt = 1 ms. With skip_first the update at t = 0 is
+    # skipped: after AdvanceTo(dt) the state is the prior, after 2 dt one
+    # update (the one at t = dt) has happened.
+    for skip, n_after_one_step in ((True, 0), (False, 1)):
+        system = KalmanMassEstimator(2, m0=0.0, Q0=0.5, Omega=0.5,
+                                     skip_first=skip)
+        simulator = Simulator(system)
+        context = simulator.get_mutable_context()
+        fix(system, context, [2.0, 2.0], [0.0, 0.0], [1.0, 2.0], [1.0, 4.0])
+        simulator.Initialize()
+        simulator.AdvanceTo(1e-3)
+        m = system.mass_port.Eval(context)[0]
+        assert m == pytest.approx([0.0, 1.0][n_after_one_step], rel=1e-13)
+        simulator.AdvanceTo(2e-3)
+        m = system.mass_port.Eval(context)[0]
+        assert m == pytest.approx([1.0, 21 / 16][n_after_one_step], rel=1e-13)
+
+
+def test_guards():
+    system = KalmanMassEstimator(2)
+    context = system.CreateDefaultContext()
+    fix(system, context, [1.0, 1.0], [0.0, 0.0], [1.0, 1.0], [1.0, 0.0])
+    with pytest.raises(RuntimeError, match="variance must be > 0"):
+        system.EvalUniquePeriodicDiscreteUpdate(context)
+    fix(system, context, [1.0, np.nan], [0.0, 0.0], [1.0, 1.0], [1.0, 1.0])
+    with pytest.raises(RuntimeError, match="non-finite observation"):
+        system.EvalUniquePeriodicDiscreteUpdate(context)
+    with pytest.raises(ValueError):
+        KalmanMassEstimator(2, Q0=0.0)
+    with pytest.raises(ValueError):
+        KalmanMassEstimator(0)
+
+
+def test_var_floor_and_m_floor():
+    # var_floor = 1: Sigma = diag(1, 1), h = [1, 1], y - g = [-3, -3],
+    # Q0 = 1, Omega = 0: info = 1 + 2 = 3, m = (-6 + 0)/3 = -2 -> floor 1e-6.
+    system = KalmanMassEstimator(2, m0=0.0, Q0=1.0, Omega=0.0,
+                                 var_floor=1.0, m_floor=1e-6)
+    context = system.CreateDefaultContext()
+    fix(system, context, [-3.0, -3.0], [0.0, 0.0], [1.0, 1.0], [0.0, -5.0])
+    m, Q = step(system, context)
+    assert m == 1e-6
+    assert Q == pytest.approx(1 / 3, rel=1e-14)
+    system2 = KalmanMassEstimator.from_config(
+        2, KalmanConfig(m0=0.0, Q0=1.0, Omega=0.0), var_floor=1.0)
+    context2 = system2.CreateDefaultContext()
+    fix(system2, context2, [-3.0, -3.0], [0.0, 0.0], [1.0, 1.0], [0.0, -5.0])
+    assert step(system2, context2)[0] == pytest.approx(-2.0, rel=1e-14)
+    system2.set_initial(context2, 0.5, 0.25)
+    assert system2.mass_port.Eval(context2)[0] == 0.5
+    assert system2.mass_variance_port.Eval(context2)[0] == 0.25
