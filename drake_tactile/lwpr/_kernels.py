@@ -1,0 +1,670 @@
+"""numba kernels of LWPR: training update, RF creation/pruning and prediction.
+
+All receptive-field (RF) state lives in a handful of packed arrays, indexed by
+``[output m, rf k, field, ...]`` (see ``model.py`` for the allocation):
+
+* ``V``  float64 (M, K, NV, N): per-RF vectors of length N (centre, diagonal
+  metric, PLS per-projection statistics, ...).
+* ``Q``  float64 (M, K, NQ, N, N): per-RF matrices indexed [projection r, input i]
+  (U, P, SXresYres, SSXres).
+* ``G``  float64 (M, K, NG, N, N) for a full distance metric (M, D, alpha, b, h);
+  shape (M, K, NG, 0, 0) when ``diag_only`` (the diagonal versions live in V, so a
+  diagonal model touches N, not N*N, numbers per metric array).
+* ``S``  float64 (M, K, NS): per-RF scalars (beta0, sum_e2, SSp).
+* ``I``  int64   (M, K, NI): nReg and the trustworthy flag.
+* ``nrf`` int64 (M,): RFs in use per output.
+
+The algorithm follows LWPR_SPEC.md sections 2-5 (the reference library's order of
+operations).  Comments name the spec step.
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+# ---- field indices (compile-time constants for numba) ----------------------
+# V fields
+C = 0        # centre
+DD = 1       # diagonal of D (kept in sync for the full metric too)
+MD = 2       # diagonal of M (diag_only)
+ALD = 3      # alpha (diag_only)
+BD = 4       # log alpha (diag_only, meta)
+HD = 5       # IDBD memory trace (diag_only, meta)
+MEANX = 6
+VARX = 7
+BETA = 8
+SSY = 9      # SSYres
+SSS2 = 10
+SUMW = 11
+SUMECV2 = 12
+NDATA = 13
+LAM = 14
+HH = 15      # H_r  (metric memory trace)
+RR = 16      # r_r
+NV = 17
+# Q fields
+QU = 0
+QP = 1
+QSXY = 2     # SXresYres
+QSSX = 3     # SSXres
+NQ = 4
+# G fields (full metric)
+GM = 0
+GD = 1
+GA = 2
+GB = 3
+GH = 4
+NG = 5
+# S fields
+BETA0 = 0
+SUME2 = 1
+SSP = 2
+NS = 3
+# I fields
+NREG = 0
+TRUST = 1
+NI = 2
+
+# prm (float parameter vector) indices
+P_WGEN = 0
+P_WPRUNE = 1
+P_PEN = 2        # penalty / N
+P_METARATE = 3
+P_INITLAM = 4
+P_FINALLAM = 5
+P_TAULAM = 6
+P_INITS2 = 7
+P_ADDTHR = 8
+P_QSKIP = 9
+NPRM = 10
+# flg (int parameter vector) indices
+F_DIAG = 0
+F_UPDD = 1
+F_META = 2
+F_KERNEL = 3     # 0 gaussian, 1 bisquare
+NFLG = 4
+
+
+@njit(cache=True)
+def _init_rf(V, Q, G, S, I, m, k, tmpl, xn, y, prm, flg, initV, initG):
+    """Spec 4.4: create RF k of output m centred at xn (template RF ``tmpl`` or -1)."""
+    N = xn.shape[0]
+    full = flg[F_DIAG] == 0
+    V[m, k, :, :] = 0.0
+    Q[m, k, :, :, :] = 0.0
+    if full:
+        G[m, k, :, :, :] = 0.0
+    S[m, k, :] = 0.0
+    if tmpl >= 0:
+        R = I[m, tmpl, NREG]
+        for i in range(N):
+            V[m, k, DD, i] = V[m, tmpl, DD, i]
+            V[m, k, MD, i] = V[m, tmpl, MD, i]
+            V[m, k, ALD, i] = V[m, tmpl, ALD, i]
+        if full:
+            for f in range(GB):  # M, D, alpha
+                for a in range(N):
+                    for b in range(N):
+                        G[m, k, f, a, b] = G[m, tmpl, f, a, b]
+        S[m, k, BETA0] = S[m, tmpl, BETA0]
+    else:
+        R = 2 if N > 1 else 1
+        for i in range(N):
+            V[m, k, DD, i] = initV[0, i]
+            V[m, k, MD, i] = initV[1, i]
+            V[m, k, ALD, i] = initV[2, i]
+        if full:
+            for f in range(GB):
+                for a in range(N):
+                    for b in range(N):
+                        G[m, k, f, a, b] = initG[f, a, b]
+        S[m, k, BETA0] = y
+    for i in range(N):
+        V[m, k, C, i] = xn[i]
+        V[m, k, BD, i] = math.log(V[m, k, ALD, i] + 1e-10)
+    if full:
+        for a in range(N):
+            for b in range(a, N):
+                G[m, k, GB, a, b] = math.log(G[m, k, GA, a, b] + 1e-10)
+    for j in range(R):
+        V[m, k, SSS2, j] = prm[P_INITS2]
+        Q[m, k, QU, j, j] = 1.0
+        Q[m, k, QP, j, j] = 1.0
+        V[m, k, SUMW, j] = 1e-10
+        V[m, k, NDATA, j] = 1e-10
+        V[m, k, LAM, j] = prm[P_INITLAM]
+    I[m, k, NREG] = R
+    I[m, k, TRUST] = 0
+
+
+@njit(cache=True)
+def _copy_rf(V, Q, G, S, I, m, dst, src):
+    V[m, dst] = V[m, src]
+    Q[m, dst] = Q[m, src]
+    G[m, dst] = G[m, src]
+    S[m, dst] = S[m, src]
+    I[m, dst] = I[m, src]
+
+
+@njit(cache=True)
+def _update_metric(V, G, S, I, m, k, xn, w, dwdq, ddwdqdq, ecvR, e, s, prm, flg,
+                   Ps, Pse, A1, A2, A3, A4):
+    """Spec 4.2c: gradient step on M (leave-one-out cost + penalty), optional IDBD."""
+    N = xn.shape[0]
+    v = V[m, k]
+    R = I[m, k, NREG]
+    lam0 = v[LAM, 0]
+    if not (v[NDATA, 0] * (1.0 - lam0) > 0.1):
+        return
+    meta = flg[F_META] != 0
+    e2 = e * e
+    ecv2 = ecvR * ecvR
+    h = 0.0
+    for j in range(R):
+        if v[NDATA, j] * (1.0 - lam0) > 0.1:
+            h += s[j] * s[j] / v[SSS2, j]
+    h *= w
+    W = v[SUMW, 0]
+    if R == 1:
+        E = v[SUMECV2, 0]
+    elif v[NDATA, R - 1] > 2.0 * N:
+        E = v[SUMECV2, R - 1]
+    else:
+        E = v[SUMECV2, R - 2]
+    tm = S[m, k, SUME2] / (E + 1e-10)
+    tm *= tm
+    tm *= tm
+    if tm > 1.0:
+        tm = 1.0
+    dJ1dw = -E / W + ecv2
+    for j in range(R):
+        if v[NDATA, j] * (1.0 - lam0) > 0.1:
+            Ps[j] = s[j] / v[SSS2, j]
+            Pse[j] = e * Ps[j]
+            dJ1dw -= 2.0 * Pse[j] * v[HH, j] + 2.0 * Ps[j] * Ps[j] * v[RR, j]
+        else:
+            Ps[j] = 0.0
+            Pse[j] = 0.0
+    dJ1dw /= W
+    wW = w / W
+    pen2 = 2.0 * prm[P_PEN]
+    ddJ1dwdw = 0.0
+    if meta:
+        sPse = 0.0
+        for j in range(R):
+            sPse += s[j] * Pse[j]
+        ddJ1dwdw = 2.0 * (e2 * h / w - ecv2 / W) + E / (W * W)
+        for j in range(R):
+            ddJ1dwdw += 4.0 * (Pse[j] / W + Ps[j] * sPse) * v[HH, j]
+        ddJ1dwdw /= W
+    metarate = prm[P_METARATE]
+
+    if flg[F_DIAG] != 0:
+        maxM = 0.0
+        for i in range(N):
+            a = abs(v[MD, i])
+            if a > maxM:
+                maxM = a
+        for i in range(N):
+            dx = xn[i] - v[C, i]
+            aux = 2.0 * v[MD, i]
+            dqdM = dx * dx * aux
+            dwdM = dqdM * dwdq
+            dJdM = wW * (pen2 * v[DD, i] * aux) + dwdM * dJ1dw
+            if meta:
+                ddwdMdM = ddwdqdq * dqdM * dqdM + 2.0 * dwdq * dx * dx
+                ddJ2dMdM = pen2 * (2.0 * v[DD, i] + aux * aux)
+                ddJdMdM = wW * ddJ2dMdM + ddwdMdM * dJ1dw + dwdM * dwdM * ddJ1dwdw
+                st = metarate * tm * dJdM * v[HD, i]
+                if st > 0.1:
+                    st = 0.1
+                elif st < -0.1:
+                    st = -0.1
+                b = v[BD, i] - st
+                if b > 10.0:
+                    b = 10.0
+                elif b < -10.0:
+                    b = -10.0
+                v[BD, i] = b
+                al = math.exp(b)
+                v[ALD, i] = al
+                st = 1.0 - al * ddJdMdM * tm
+                if st < 0.0:
+                    st = 0.0
+                v[HD, i] = v[HD, i] * st - al * tm * dJdM
+            delta = v[ALD, i] * tm * dJdM
+            if delta > 0.1 * maxM:
+                v[ALD, i] *= 0.5
+            else:
+                v[MD, i] -= delta
+        for i in range(N):
+            v[DD, i] = v[MD, i] * v[MD, i]
+    else:
+        Mk = G[m, k, GM]
+        Dk = G[m, k, GD]
+        Ak = G[m, k, GA]
+        Bk = G[m, k, GB]
+        Hk = G[m, k, GH]
+        maxM = 0.0
+        for a in range(N):
+            for b in range(a, N):
+                t = abs(Mk[a, b])
+                if t > maxM:
+                    maxM = t
+        # A1 = dwdM, A2 = dJdM, A3 = ddwdMdM, A4 = ddJ2dMdM (upper triangles)
+        for n in range(N):
+            for mm in range(n, N):
+                dq = 0.0
+                sa = 0.0
+                sa1 = 0.0
+                for i in range(n, N):
+                    Mni = Mk[n, i]
+                    dq += (xn[i] - v[C, i]) * Mni
+                    sa += Dk[i, mm] * Mni
+                    if i == mm:
+                        sa1 += 2.0 * Mni * Mni
+                    else:
+                        sa1 += Mni * Mni
+                dxm = xn[mm] - v[C, mm]
+                dq *= 2.0 * dxm
+                A1[n, mm] = dq * dwdq
+                A2[n, mm] = wW * (2.0 * pen2 * sa) + A1[n, mm] * dJ1dw
+                if meta:
+                    A3[n, mm] = ddwdqdq * dq * dq + 2.0 * dwdq * dxm * dxm
+                    A4[n, mm] = 2.0 * pen2 * (Dk[mm, mm] + sa1)
+        if meta:
+            for a in range(N):
+                for b in range(a, N):
+                    ddJdMdM = wW * A4[a, b] + A3[a, b] * dJ1dw + A1[a, b] * A1[a, b] * ddJ1dwdw
+                    st = metarate * tm * A2[a, b] * Hk[a, b]
+                    if st > 0.1:
+                        st = 0.1
+                    elif st < -0.1:
+                        st = -0.1
+                    bb = Bk[a, b] - st
+                    if bb > 10.0:
+                        bb = 10.0
+                    elif bb < -10.0:
+                        bb = -10.0
+                    Bk[a, b] = bb
+                    al = math.exp(bb)
+                    Ak[a, b] = al
+                    st = 1.0 - al * ddJdMdM * tm
+                    if st < 0.0:
+                        st = 0.0
+                    Hk[a, b] = Hk[a, b] * st - al * tm * A2[a, b]
+        for a in range(N):
+            for b in range(a, N):
+                delta = Ak[a, b] * tm * A2[a, b]
+                if delta > 0.1 * maxM:
+                    Ak[a, b] *= 0.5
+                else:
+                    Mk[a, b] -= delta
+        # D = M^T M
+        for a in range(N):
+            for b in range(a, N):
+                t = 0.0
+                for c in range(a + 1):
+                    t += Mk[c, a] * Mk[c, b]
+                Dk[a, b] = t
+                Dk[b, a] = t
+            v[DD, a] = Dk[a, a]
+    # memory traces (after the step)
+    omh = 1.0 - h
+    for j in range(R):
+        if v[NDATA, j] * (1.0 - lam0) > 0.1:
+            v[HH, j] = v[LAM, j] * v[HH, j] + (w / omh) * s[j] * ecvR * tm
+            v[RR, j] = v[LAM, j] * v[RR, j] + (w * w * ecv2 / omh) * s[j] * s[j] * tm
+
+
+@njit(cache=True)
+def _update_rf(V, Q, G, S, I, m, k, xn, y, w, dwdq, ddwdqdq, prm, flg,
+               xz, xres, s, ecv, ytar, tmp, Ps, Pse, A1, A2, A3, A4):
+    """Spec 4.2a, b, d, e for one RF (and 4.2c via _update_metric)."""
+    N = xn.shape[0]
+    v = V[m, k]
+    sc = S[m, k]
+    U = Q[m, k, QU]
+    P = Q[m, k, QP]
+    SXY = Q[m, k, QSXY]
+    SSX = Q[m, k, QSSX]
+    R = I[m, k, NREG]
+    lam0 = v[LAM, 0]
+    # a. means with forgetting
+    swl = v[SUMW, 0] * lam0
+    inv = 1.0 / (swl + w)
+    for i in range(N):
+        mx = (swl * v[MEANX, i] + w * xn[i]) * inv
+        v[MEANX, i] = mx
+        d = xn[i] - mx
+        xz[i] = d
+        v[VARX, i] = (swl * v[VARX, i] + w * d * d) * inv
+    b0 = (swl * sc[BETA0] + w * y) * inv
+    sc[BETA0] = b0
+    yz = y - b0
+    # b. incremental PLS: project with the old U, P
+    for i in range(N):
+        xres[0, i] = xz[i]
+    for j in range(R):
+        sj = 0.0
+        for i in range(N):
+            sj += U[j, i] * xres[j, i]
+        s[j] = sj
+        if j < R - 1:
+            for i in range(N):
+                xres[j + 1, i] = xres[j, i] - P[j, i] * sj
+    cum = 0.0
+    for j in range(R):
+        cum += v[BETA, j] * s[j]
+        v[SUMW, j] = v[SUMW, j] * v[LAM, j] + w
+        ecv[j] = yz - cum
+    ytar[0] = yz
+    for j in range(1, R):
+        ytar[j] = ecv[j - 1]
+    ws2 = 0.0
+    for j in range(R):
+        lam = v[LAM, j]
+        lslow = 0.9 + 0.1 * lam
+        wyt = w * ytar[j]
+        un = 0.0
+        for i in range(N):
+            hh = SXY[j, i] * lslow + wyt * xres[j, i]
+            SXY[j, i] = hh
+            un += hh * hh
+        if un > 1e-24:
+            un = 1.0 / math.sqrt(un)
+            for i in range(N):
+                U[j, i] = un * SXY[j, i]
+        wsj = w * s[j]
+        v[SSS2, j] = lam * v[SSS2, j] + s[j] * wsj
+        v[SSY, j] = lam * v[SSY, j] + ytar[j] * wsj
+        invs = 1.0 / v[SSS2, j]
+        v[BETA, j] = v[SSY, j] * invs
+        for i in range(N):
+            t = lam * SSX[j, i] + wsj * xres[j, i]
+            SSX[j, i] = t
+            P[j, i] = t * invs
+        ws2 += wsj * wsj * invs
+    sc[SSP] = v[LAM, R - 1] * sc[SSP] + ws2
+    # re-project with the new U, P
+    for i in range(N):
+        tmp[i] = xz[i]
+    for j in range(R):
+        sj = 0.0
+        for i in range(N):
+            sj += U[j, i] * tmp[i]
+        s[j] = sj
+        if j < R - 1:
+            for i in range(N):
+                tmp[i] -= P[j, i] * sj
+    if v[NDATA, R - 1] > 2.0 * N:
+        nR = R
+        ecvR = ecv[R - 1]
+    else:
+        nR = R - 1
+        ecvR = ecv[R - 2] if R >= 2 else yz
+    ypred = 0.0
+    for j in range(nR):
+        ypred += v[BETA, j] * s[j]
+    e = yz - ypred
+    if v[NDATA, 0] * (1.0 - lam0) > 0.1:
+        sc[SUME2] = sc[SUME2] * v[LAM, R - 1] + w * e * e
+        for j in range(R):
+            v[SUMECV2, j] = v[SUMECV2, j] * v[LAM, j] + w * ecv[j] * ecv[j]
+    if v[NDATA, 0] > 2.0 * N:
+        I[m, k, TRUST] = 1
+    # c. distance metric
+    if flg[F_UPDD] != 0:
+        _update_metric(V, G, S, I, m, k, xn, w, dwdq, ddwdqdq, ecvR, e, s, prm, flg,
+                       Ps, Pse, A1, A2, A3, A4)
+    # d. add a projection
+    if R < N:
+        mseR = v[SUMECV2, R - 1] / v[SUMW, R - 1] + 1e-10
+        mseR1 = v[SUMECV2, R - 2] / v[SUMW, R - 2] + 1e-10
+        if (mseR < prm[P_ADDTHR] * mseR1 and v[NDATA, R - 1] > 0.99 * v[NDATA, 0]
+                and v[NDATA, R - 1] * (1.0 - v[LAM, R - 1]) > 0.5):
+            v[BETA, R] = 0.0
+            v[SSY, R] = 0.0
+            v[SUMECV2, R] = 0.0
+            v[NDATA, R] = 0.0
+            v[HH, R] = 0.0
+            v[RR, R] = 0.0
+            v[SSS2, R] = prm[P_INITS2]
+            v[SUMW, R] = 1e-10
+            v[LAM, R] = prm[P_INITLAM]
+            for i in range(N):
+                U[R, i] = 0.0
+                P[R, i] = 0.0
+                SXY[R, i] = 0.0
+                SSX[R, i] = 0.0
+            U[R, R] = 1.0
+            P[R, R] = 1.0
+            sc[SSP] = 0.0
+            R += 1
+            I[m, k, NREG] = R
+    # e. bookkeeping
+    tau = prm[P_TAULAM]
+    fl = prm[P_FINALLAM] * (1.0 - tau)
+    for j in range(R):
+        v[NDATA, j] = v[NDATA, j] * v[LAM, j] + 1.0
+        v[LAM, j] = tau * v[LAM, j] + fl
+
+
+@njit(cache=True)
+def _activation_q(V, G, m, k, xn, diag, qmax):
+    """q = (xn-c)' D (xn-c); stops early (returning a value > qmax) once q > qmax."""
+    N = xn.shape[0]
+    q = 0.0
+    if diag:
+        for i in range(N):
+            d = xn[i] - V[m, k, C, i]
+            q += d * d * V[m, k, DD, i]
+            if q > qmax:
+                return q
+    else:
+        for a in range(N):
+            t = 0.0
+            for i in range(a, N):
+                t += G[m, k, GM, a, i] * (xn[i] - V[m, k, C, i])
+            q += t * t
+            if q > qmax:
+                return q
+    return q
+
+
+@njit(cache=True)
+def train_output(V, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, initG):
+    """Train output m on samples start..n-1 (spec section 4).
+
+    Returns the index of the first sample not processed: processing stops early
+    (before a sample) when the RF store of this output is full, so the caller can
+    grow the arrays and call again.
+    """
+    n, N = Xn.shape
+    K = V.shape[1]
+    diag = flg[F_DIAG] != 0
+    kern = flg[F_KERNEL]
+    qskip = prm[P_QSKIP]
+    wgen = prm[P_WGEN]
+    wprune = prm[P_WPRUNE]
+    xz = np.empty(N)
+    xres = np.empty((N, N))
+    s = np.empty(N)
+    ecv = np.empty(N)
+    ytar = np.empty(N)
+    tmp = np.empty(N)
+    Ps = np.empty(N)
+    Pse = np.empty(N)
+    A1 = np.zeros((N, N))
+    A2 = np.zeros((N, N))
+    A3 = np.zeros((N, N))
+    A4 = np.zeros((N, N))
+    for t in range(start, n):
+        if nrf[m] >= K:
+            return t
+        xn = Xn[t]
+        y = yn[t]
+        nk = nrf[m]
+        wmax = 0.0
+        wsec = 0.0
+        imax = -1
+        isec = -1
+        for k in range(nk):
+            q = _activation_q(V, G, m, k, xn, diag, qskip)
+            if q > qskip:
+                continue
+            if kern == 0:
+                w = math.exp(-0.5 * q)
+                dwdq = -0.5 * w
+                ddwdqdq = 0.25 * w
+            else:
+                u = 1.0 - 0.25 * q
+                if u < 0.0:
+                    continue
+                w = u * u
+                dwdq = -0.5 * u
+                ddwdqdq = 0.125
+            if w > wsec:
+                if w > wmax:
+                    isec = imax
+                    wsec = wmax
+                    imax = k
+                    wmax = w
+                else:
+                    isec = k
+                    wsec = w
+            if w > 0.001:
+                _update_rf(V, Q, G, S, I, m, k, xn, y, w, dwdq, ddwdqdq, prm, flg,
+                           xz, xres, s, ecv, ytar, tmp, Ps, Pse, A1, A2, A3, A4)
+        # 4.4 creation / 4.5 pruning
+        if wmax <= wgen:
+            tmpl = -1
+            if wmax > 0.1 * wgen and imax >= 0 and I[m, imax, TRUST] != 0:
+                tmpl = imax
+            _init_rf(V, Q, G, S, I, m, nk, tmpl, xn, y, prm, flg, initV, initG)
+            nrf[m] = nk + 1
+        elif wsec > wprune and isec >= 0:
+            trmax = 0.0
+            trsec = 0.0
+            for i in range(N):
+                trmax += V[m, imax, DD, i]
+                trsec += V[m, isec, DD, i]
+            p = imax if trmax < trsec else isec
+            if p < nk - 1:
+                _copy_rf(V, Q, G, S, I, m, p, nk - 1)
+            nrf[m] = nk - 1
+    return n
+
+
+@njit(cache=True)
+def _predict_point(V, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern, want_conf, tmp, s):
+    """Spec section 5: prediction and confidence of output m (normalised units)."""
+    N = xn.shape[0]
+    sum_w = 0.0
+    sum_wy = 0.0
+    sum_wyy = 0.0
+    sum_conf = 0.0
+    for k in range(nrf[m]):
+        if I[m, k, TRUST] == 0:
+            continue
+        q = _activation_q(V, G, m, k, xn, diag, qcut)
+        if q > qcut:
+            continue
+        if kern == 0:
+            w = math.exp(-0.5 * q)
+        else:
+            u = 1.0 - 0.25 * q
+            w = u * u if u > 0.0 else 0.0
+        if not (w > cutoff):
+            continue
+        R = I[m, k, NREG]
+        nR = R
+        if V[m, k, NDATA, R - 1] <= 2.0 * N:
+            nR = R - 1
+        for i in range(N):
+            tmp[i] = xn[i] - V[m, k, MEANX, i]
+        yp = S[m, k, BETA0]
+        sig = 0.0
+        for j in range(nR):
+            sj = 0.0
+            for i in range(N):
+                sj += Q[m, k, QU, j, i] * tmp[i]
+            if j < nR - 1:
+                for i in range(N):
+                    tmp[i] -= Q[m, k, QP, j, i] * sj
+            yp += sj * V[m, k, BETA, j]
+            if want_conf:
+                sig += sj * sj / V[m, k, SSS2, j]
+        if want_conf:
+            r = nR - 1
+            sig = V[m, k, SUMECV2, r] / (V[m, k, SUMW, r] - S[m, k, SSP]) * (1.0 + w * sig)
+            sum_wyy += w * yp * yp
+            sum_conf += w * sig
+        sum_wy += w * yp
+        sum_w += w
+    if sum_w > 0.0:
+        yv = sum_wy / sum_w
+        if want_conf:
+            conf = math.sqrt(abs(sum_conf + sum_wyy - sum_wy * yv)) / sum_w
+        else:
+            conf = 0.0
+    else:
+        yv = 0.0
+        conf = 1e20
+    return yv, conf
+
+
+@njit(cache=True)
+def predict_batch(V, Q, G, S, I, nrf, X, norm_in, norm_out, qcut, cutoff, diag, kern,
+                  want_conf, Y, Cf):
+    """Predict raw X (n, N) into Y, Cf (n, M) in output units."""
+    n, N = X.shape
+    M = nrf.shape[0]
+    xn = np.empty(N)
+    tmp = np.empty(N)
+    s = np.empty(N)
+    for t in range(n):
+        for i in range(N):
+            xn[i] = X[t, i] / norm_in[i]
+        for m in range(M):
+            yv, cv = _predict_point(V, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern,
+                                    want_conf, tmp, s)
+            Y[t, m] = yv * norm_out[m]
+            Cf[t, m] = cv * norm_out[m]
+
+
+@njit(cache=True)
+def predict_one(V, Q, G, S, I, nrf, norm_in, norm_out, qcut, cutoff, diag, kern, x):
+    """Single raw sample x (N,) -> (y (M,), conf (M,)) in output units."""
+    N = x.shape[0]
+    M = nrf.shape[0]
+    xn = np.empty(N)
+    tmp = np.empty(N)
+    s = np.empty(0)
+    for i in range(N):
+        xn[i] = x[i] / norm_in[i]
+    y = np.empty(M)
+    cf = np.empty(M)
+    for m in range(M):
+        yv, cv = _predict_point(V, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern,
+                                True, tmp, s)
+        y[m] = yv * norm_out[m]
+        cf[m] = cv * norm_out[m]
+    return y, cf
+
+
+@njit(cache=True)
+def update_input_stats(stats_mean, stats_var, n_data, X):
+    """Running mean/variance of raw inputs (information only, spec 1)."""
+    n, N = X.shape
+    nd = n_data
+    for t in range(n):
+        nn = float(nd)
+        nd += 1
+        inv = 1.0 / nd
+        for i in range(N):
+            mx = (stats_mean[i] * nn + X[t, i]) * inv
+            stats_mean[i] = mx
+            a = X[t, i] - mx
+            stats_var[i] = (stats_var[i] * nn + a * a) * inv
+    return nd
