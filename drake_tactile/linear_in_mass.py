@@ -128,8 +128,8 @@ class LinearInMassModel:
     def variance_from_conf(self, c1, c2, m):
         """Sigma diagonal at mass m from the two confidence bounds (module doc)."""
         lam = (float(m) - self.m1) / (self.m2 - self.m1)
-        return ((1.0 - lam) ** 2 * np.square(c1) + lam ** 2 * np.square(c2)
-                + self.noise_var)
+        a, b = (1.0 - lam) * c1, lam * c2
+        return a * a + b * b + self.noise_var
 
     def evaluate(self, x):
         """(g, h) at x, each of length n_out."""

@@ -122,10 +122,30 @@ def test_guards():
     fix(system, context, [1.0, np.nan], [0.0, 0.0], [1.0, 1.0], [1.0, 1.0])
     with pytest.raises(RuntimeError, match="non-finite observation"):
         system.EvalUniquePeriodicDiscreteUpdate(context)
+    fix(system, context, [1.0, 1.0], [0.0, 0.0], [np.inf, 1.0], [1.0, 1.0])
+    with pytest.raises(RuntimeError, match="non-finite h"):
+        system.EvalUniquePeriodicDiscreteUpdate(context)
+    floored = KalmanMassEstimator(2, var_floor=1e-6)
+    c2 = floored.CreateDefaultContext()
+    fix(floored, c2, [1.0, 1.0], [0.0, 0.0], [1.0, 1.0], [1.0, np.nan])
+    with pytest.raises(RuntimeError, match="non-finite variance"):
+        floored.EvalUniquePeriodicDiscreteUpdate(c2)
     with pytest.raises(ValueError):
         KalmanMassEstimator(2, Q0=0.0)
     with pytest.raises(ValueError):
         KalmanMassEstimator(0)
+
+
+def test_infinite_variance_ignores_that_output():
+    # Sigma = diag(1, inf): only output 0 counts. h0 = 2, y0 - g0 = 1,
+    # Q0 = 1, Omega = 0: info = 1 + 4 = 5, m = (2 + 0)/5 = 0.4, Q = 0.2;
+    # output 1 (y1 = 1e6, h1 = 3) must not matter.
+    system = KalmanMassEstimator(2, m0=0.0, Q0=1.0, Omega=0.0)
+    context = system.CreateDefaultContext()
+    fix(system, context, [1.0, 1e6], [0.0, 0.0], [2.0, 3.0], [1.0, np.inf])
+    m, Q = step(system, context)
+    assert m == pytest.approx(0.4, rel=1e-14)
+    assert Q == pytest.approx(0.2, rel=1e-14)
 
 
 def test_var_floor_and_m_floor():

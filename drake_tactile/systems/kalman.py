@@ -24,12 +24,15 @@ updated at t_k feeds the feed-forward torque computed at t_{k+1}.
 With ``skip_first`` the first update happens at t = time_step, not at t = 0
 (the step measurement has no completed step at t = 0).
 
-Guards: a non-finite input raises RuntimeError; a variance <= 0 raises
-RuntimeError unless ``var_floor`` > 0 is given, in which case Sigma is
-clipped from below at var_floor. ``m_floor`` (optional) clips the mass
+Guards: a NaN input, an infinite observation, g or h, or a non-finite
+result raises RuntimeError; a variance <= 0 raises RuntimeError unless
+``var_floor`` > 0 is given, in which case Sigma is clipped from below at
+var_floor. An infinite variance is allowed: that output carries no
+information and is ignored. ``m_floor`` (optional) clips the mass
 estimate from below after each update (Q is unaffected).
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -129,23 +132,32 @@ class KalmanMassEstimator(LeafSystem):
         g = self.g_port.Eval(context)
         h = self.h_port.Eval(context)
         var = self.variance_port.Eval(context)
-        for name, arr in (("observation", y), ("g", g), ("h", h),
-                          ("variance", var)):
-            if not np.all(np.isfinite(arr)):
-                raise RuntimeError(
-                    f"KalmanMassEstimator at t={context.get_time()}: "
-                    f"non-finite {name} input {arr}")
-        if self._var_floor is not None:
+        # Cheap checks on the hot path (NaN fails every comparison); the
+        # full diagnosis only runs when something is wrong.
+        if not var.min() > 0:
+            if self._var_floor is None or np.isnan(var).any():
+                self._raise_bad_inputs(context, y, g, h, var)
             var = np.maximum(var, self._var_floor)
-        elif np.any(var <= 0):
-            raise RuntimeError(
-                f"KalmanMassEstimator at t={context.get_time()}: variance "
-                f"must be > 0, got {var} (set var_floor to clip)")
         m_next, Q_next = kalman_mass_update(m, Q, y, g, h, var, self._Omega)
+        if not (math.isfinite(m_next) and math.isfinite(Q_next)):
+            self._raise_bad_inputs(context, y, g, h, var)
         if self._m_floor is not None:
             m_next = max(m_next, self._m_floor)
         discrete_state.get_mutable_vector(self._state_index).SetFromVector(
             [m_next, Q_next])
+
+    def _raise_bad_inputs(self, context, y, g, h, var):
+        where = f"KalmanMassEstimator at t={context.get_time()}"
+        for name, arr in (("observation", y), ("g", g), ("h", h),
+                          ("variance", var)):
+            if np.isnan(arr).any() or (name != "variance"
+                                       and not np.isfinite(arr).all()):
+                raise RuntimeError(f"{where}: non-finite {name} input {arr}")
+        if not var.min() > 0:
+            raise RuntimeError(f"{where}: variance must be > 0, got {var} "
+                               "(set var_floor to clip)")
+        raise RuntimeError(f"{where}: update not finite for inputs y={y}, "
+                           f"g={g}, h={h}, variance={var}")
 
     def _calc_mass(self, context, output):
         output.SetAtIndex(

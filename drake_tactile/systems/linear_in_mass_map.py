@@ -49,7 +49,7 @@ class LinearInMassMap(LeafSystem):
         self._terms = self.DeclareCacheEntry(
             "g, h, c1, c2 at x",
             ValueProducer(
-                allocate=AbstractValue.Make(np.zeros((4, n_out))).Clone,
+                allocate=AbstractValue.Make((np.zeros(n_out),) * 4).Clone,
                 calc=self._calc_terms),
             {self.x_port.ticket()})
         terms_and_mass = {self._terms.ticket(), self.mass_port.ticket()}
@@ -72,7 +72,7 @@ class LinearInMassMap(LeafSystem):
 
     def _calc_terms(self, context, value):
         x = self.x_port.Eval(context)
-        value.get_mutable_value()[:] = self._model.components(x)
+        value.set_value(self._model.components(x))   # (g, h, c1, c2)
 
     def _eval_terms(self, context):
         return self._terms.Eval(context)
