@@ -284,10 +284,10 @@ def place_object(scene: Scene, plant_context: Context) -> None:
 
 def hanging_hinge_angle(scene: Scene, plant_context: Context) -> float:
     """The dumbbell hinge angle at which the bar hangs along gravity, for the hand's pose
-    in ``plant_context`` (angle 0 puts the bar along the grasp frame's +x; the hinge turns
+    in ``plant_context`` and the plant's gravity vector (angle 0 puts the bar along the grasp frame's +x; the hinge turns
     about the grasp frame's +y, taking +x towards -z)."""
     R_WG = scene.grasp_frame.CalcPoseInWorld(plant_context).rotation()
-    d = R_WG.inverse().multiply(np.array([0.0, 0.0, -1.0]))
+    d = R_WG.inverse().multiply(scene.plant.gravity_field().gravity_vector())
     return float(np.arctan2(-d[2], d[0]))
 
 
@@ -305,14 +305,29 @@ def _settle_rig(config: SceneConfig):
     return _SETTLE_RIGS[key]
 
 
-def settled_state(config: SceneConfig, q_arm, mass: float, *, tol: float = 1e-6) -> np.ndarray:
+def settled_state(
+    config: SceneConfig, q_arm, mass: float, *, tol: float = 1e-6, gravity_W=None
+) -> np.ndarray:
     """The plant state with the arm held still at ``q_arm`` and the pads, the object (and a
     dumbbell's swinging ball) come to rest under gravity at ``mass``.
 
     Runs a private copy of the scene (arm joints locked) in 10 ms chunks until every speed
-    is below ``tol`` (m/s, rad/s) or ``config.settle_time`` has passed.
+    is below ``tol`` (m/s, rad/s) or ``config.settle_time`` has passed. ``gravity_W``
+    (default Drake's -9.81 z) replaces gravity in that private copy: g - a gives the
+    quasi-static state of a hand accelerating at a (the equivalence principle).
     """
     scene, diagram, simulator = _settle_rig(config)
+    plant = scene.plant
+    default_gravity = plant.gravity_field().gravity_vector().copy()
+    if gravity_W is not None:
+        plant.mutable_gravity_field().set_gravity_vector(np.asarray(gravity_W, dtype=float))
+    try:
+        return _settle(scene, diagram, simulator, config, q_arm, mass, tol)
+    finally:
+        plant.mutable_gravity_field().set_gravity_vector(default_gravity)
+
+
+def _settle(scene, diagram, simulator, config, q_arm, mass, tol):
     plant = scene.plant
     context = simulator.get_mutable_context()
     diagram.SetDefaultContext(context)

@@ -1,0 +1,38 @@
+#!/usr/bin/env python3
+"""Scene report: is the physics sane? (grip, sensor linearity, force balance, swing, cost)
+
+    python experiments/inspect_scene.py --task ball [--json]
+
+Prints a table; with --json, also one JSON object on the last line. The checks and the
+test motion are documented in drake_tactile/inspection.py.
+"""
+
+import argparse
+import json
+import sys
+
+from drake_tactile.config import TASKS, SceneConfig, load_config
+from drake_tactile.inspection import InspectionConfig, inspect_scene
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--task", choices=TASKS, default="ball")
+    parser.add_argument("--json", action="store_true", help="end with one JSON object on the last line")
+    parser.add_argument("--scene-config", help="YAML file of SceneConfig fields (task is taken from --task)")
+    args = parser.parse_args(argv)
+    scene_config = load_config(args.scene_config, SceneConfig) if args.scene_config else SceneConfig()
+    scene_config.task = args.task
+    print(f"inspecting the {args.task} scene ...", file=sys.stderr)
+    result = inspect_scene(scene_config, InspectionConfig())
+    width = max(len(k) for k in result)
+    for key, value in result.items():
+        shown = f"{value:.6g}" if isinstance(value, float) else str(value)
+        print(f"{key:<{width}}  {shown}")
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
