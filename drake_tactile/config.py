@@ -78,3 +78,249 @@ def replace(config: C, **changes) -> C:
 
 
 __all__ = ["TASKS", "SceneConfig", "load_config", "dump_config", "config_hash", "replace", "field"]
+
+
+# ---------------------------------------------------------------------------------------
+# Trajectories, PID training control and data collection (issue 3; drake_tactile/
+# trajectories.py, drake_tactile/data.py). Owned by the issue-3 engineer.
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass
+class EightConfig:
+    """The ball task's figure-8 (paper Fig. 1) in the vertical plane x = center[0], in front
+    of the robot: y = s W sin(2u), z = center[2] + s H sin(u) for size scale s, u one turn.
+    The big eight (s = 1) is 2W wide and 2H tall; the motion starts and ends at the lowest
+    point (u = -pi/2), so the peak of the speed profile falls on the top lobe's tip, the
+    sharpest turn (largest hand acceleration)."""
+
+    center: list[float] = field(default_factory=lambda: [0.55, 0.0, 0.55])
+    """Centre (crossing point) of the eight in world coordinates [m]."""
+    half_width: float = 0.07
+    """W: half the width (lateral, world y) of the big eight [m]."""
+    half_height: float = 0.36
+    """H: half the height (world z) of the big eight [m]."""
+    start_phase: float = -1.5707963267948966
+    """Curve parameter u where the motion starts and ends (-pi/2: the bottom tip)."""
+
+
+@dataclass
+class LineConfig:
+    """The dumbbell task's horizontal line (paper Fig. 5/13): the hand swings along world x,
+    x = x_center + A sin(phi), phi from 0 to 2 pi periods, at lateral offset y and height z.
+    Along x at y = 0.2 the line lies within 15-30 deg of the arm's vertical plane, so the
+    hand's acceleration swings the dumbbell about its hinge (the grasp frame's +y, parallel
+    to the pitch axes)."""
+
+    x_center: float = 0.55
+    """Centre of the swing along world x [m]."""
+    y: float = 0.2
+    """Lateral offset of the line (world y) [m]."""
+    amplitude: float = 0.2
+    """A: half the swing's length [m]."""
+    periods: float = 2.0
+    """Swing periods during the motion."""
+
+
+@dataclass
+class TrajectoryConfig:
+    """Desired hand paths, their timing, and the inverse kinematics (trajectories.py).
+
+    A trajectory is named by a number: for the ball task the size scale of the big eight
+    (0.9, 0.95, 1.0 in the paper; any scale the workspace allows works), for the dumbbell
+    task the height z of the line [m]. Names 'small'/'medium'/'big' and 'low'/'middle'/'high'
+    are the paper's three."""
+
+    time_step: float = 1e-3
+    """Control step [s] (the plant's time step)."""
+    motion_steps: int = 5000
+    """Steps of motion (one eight, or the swing's periods) [paper: 5000]."""
+    ball_hold_steps: int = 0
+    """Steps of holding still after the figure-8."""
+    dumbbell_hold_steps: int = 1000
+    """Steps of holding still after the swing [paper: 1000]."""
+    eight: EightConfig = field(default_factory=EightConfig)
+    line: LineConfig = field(default_factory=LineConfig)
+    ball_sizes: list[float] = field(default_factory=lambda: [0.9, 0.95, 1.0])
+    """The ball task's three trajectories (small, medium, big eight)."""
+    dumbbell_heights: list[float] = field(default_factory=lambda: [0.45, 0.55, 0.65])
+    """The dumbbell task's three trajectories: line heights z [m] (low, middle, high)."""
+    ik_tolerance: float = 1e-9
+    """Damped-least-squares IK stops when the hand position error is below this [m];
+    a point not reached within 1e-6 m is an error."""
+    ik_damping: float = 1e-6
+    """lambda^2 of the damped least squares step dq = J^T (J J^T + lambda^2 I)^-1 e."""
+    ik_max_iterations: int = 200
+    """Iterations allowed per point."""
+    elbow_guess: list[float] = field(default_factory=lambda: [0.0, 0.2, 1.6])
+    """Initial guess of the first point's IK: the elbow-bent (q_elbow > 0, elbow above the
+    shoulder-hand line) branch; later points warm-start from their predecessor."""
+    reach_margin: float = 0.03
+    """A hand point must lie in [|L1 - L2| + margin, L1 + L2 - margin] from the shoulder
+    (L1 upper arm, L2 elbow to grasp centre) [m]: the straight and folded arm are singular."""
+    min_elbow_angle: float = 0.1
+    """|q_elbow| must stay above this [rad] (away from the straight-arm singularity)."""
+
+
+@dataclass
+class PidConfig:
+    """Drake ``PidController`` gains on the three active joints (yaw, shoulder, elbow), used
+    to record the training data (paper 6.4: P gain high enough to follow the paths; I
+    initialised to hold the arm against gravity, otherwise negligible). The composite test
+    controller uses 1 % (ball) / 4 % (dumbbell) of kp and kd.
+
+    Chosen for the light arm (0.205 + up to 0.06 object): kp = 2000 N m/rad gives a joint
+    natural frequency of ~ 200-450 rad/s; kd = 6 N m s/rad damps it (zeta ~ 0.3-0.8) while
+    keeping kd dt / I below the explicit-discretisation limit at dt = 1 ms; with these the
+    hand RMSE on the full paths is well below 1 mm (see tests/test_pid.py)."""
+
+    kp: list[float] = field(default_factory=lambda: [2000.0, 2000.0, 2000.0])
+    """Proportional gains [N m/rad]."""
+    ki: list[float] = field(default_factory=lambda: [50.0, 50.0, 50.0])
+    """Integral gains [N m/(rad s)]; the integral starts at tau_hold / ki."""
+    kd: list[float] = field(default_factory=lambda: [6.0, 6.0, 6.0])
+    """Derivative gains [N m s/rad]."""
+
+
+@dataclass
+class DataConfig:
+    """Training-data collection under PID control (data.py, paper 6.5)."""
+
+    seed: int = 0
+    """Seed of the measurement noise (unused when both noise levels are 0)."""
+    tactile_noise_std: float = 0.0
+    """Std of the sensor reading noise [m] (TactileSensor)."""
+    tau_noise_std: float = 0.0
+    """Std of the torque measurement noise [N m] (StepMeasurement)."""
+    max_steps: int = 0
+    """If > 0, simulate only the first max_steps steps of each trajectory (short test runs
+    at the real speed); 0 = the whole trajectory."""
+    workers: int = 2
+    """Parallel worker processes (the machine has 2 cores)."""
+
+__all__ += ["EightConfig", "LineConfig", "TrajectoryConfig", "PidConfig", "DataConfig"]
+
+
+# ---------------------------------------------------------------------------------------
+# Test-time control, learning and experiments (issues 5-6: strategies.py, experiment.py).
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass
+class KalmanConfig:
+    """Kalman mass-estimator knobs (eqs. 10-11): initial mean m0, initial variance Q0,
+    transition noise Omega (paper 6.4: 1e-9)."""
+
+    m0: float = 0.0175
+    Q0: float = 1e-2
+    Omega: float = 1e-9
+
+
+@dataclass
+class ControlConfig:
+    """The composite test controller (paper 6.4) and the test-time measurement noise."""
+
+    feedback_fraction: float = -1.0
+    """Low-gain PD as a fraction of the training PID gains; < 0 means the paper's value for
+    the task: 0.01 (ball), 0.04 (dumbbell)."""
+    fixed_mass: float = 0.03
+    """The wrong, fixed mass of strategy ``fixed_mass`` (paper Fig. 11)."""
+    kalman: KalmanConfig = field(default_factory=KalmanConfig)
+    tau_noise_std: float = 1e-4
+    """Std of the measured-torque noise at test [N m] (the trials differ by its seed)."""
+    sensor_noise_std: float = 1e-6
+    """Std of the sensor noise at test [m] (readings are ~1e-3 m; their mass signal ~1e-4)."""
+
+    def feedback_fraction_for(self, task: str) -> float:
+        if self.feedback_fraction >= 0:
+            return self.feedback_fraction
+        return {"ball": 0.01, "dumbbell": 0.04}[task]
+
+
+@dataclass
+class LwprParams:
+    """LWPR hyper-parameters of one map (names as in drake_tactile.lwpr.LWPR; see
+    shared LWPR_SPEC.md for their meaning). ``norm_in``/``norm_out`` are taken from the
+    training data's ranges (the LWPR doc's advice) unless given."""
+
+    init_D: float = 30.0
+    init_alpha: float = 250.0
+    w_gen: float = 0.2
+    w_prune: float = 1.0
+    diag_only: bool = True
+    update_D: bool = True
+    meta: bool = False
+    penalty: float = 1e-6
+    init_lambda: float = 0.999
+    final_lambda: float = 0.99999
+    tau_lambda: float = 0.9999
+    add_threshold: float = 0.5
+    cutoff: float = 0.001
+    n_epochs: int = 3
+    seed: int = 0
+    norm_in: list[float] = field(default_factory=list)
+    norm_out: list[float] = field(default_factory=list)
+
+
+@dataclass
+class LearningConfig:
+    """What is learned from the PID data (paper 6.5)."""
+
+    m1: float = 0.005
+    """Lighter labelled mass of the torque and sensor maps."""
+    m2: float = -1.0
+    """Heavier labelled mass; < 0: the task's paper value (ball 0.03, dumbbell 0.06)."""
+    direct_masses: list[float] = field(default_factory=lambda: [round(0.005 * k, 3) for k in range(1, 13)])
+    """The direct map's unlabelled contexts (paper: 0.005 ... 0.06 in steps of 0.005)."""
+    torque: LwprParams = field(default_factory=LwprParams)
+    sensor: LwprParams = field(default_factory=LwprParams)
+    direct: LwprParams = field(default_factory=LwprParams)
+
+    def m2_for(self, task: str) -> float:
+        return self.m2 if self.m2 > 0 else {"ball": 0.03, "dumbbell": 0.06}[task]
+
+
+@dataclass
+class MassScheduleConfig:
+    """The true object mass during a test trial (applied between 1 ms steps).
+
+    kind ``linear``: from ``start`` to ``end`` over the trial (default: the task's paper
+    schedule, ball 0.03 -> 0, dumbbell 0 -> 0.06; set start/end >= 0 to override);
+    ``sine``: start + amplitude sin(2 pi t / period); ``steps``: ``values[i]`` from
+    ``times[i]`` [s] on (``values[0]`` before ``times[0]``)."""
+
+    kind: str = "linear"
+    start: float = -1.0
+    end: float = -1.0
+    amplitude: float = 0.01
+    period: float = 2.0
+    times: list[float] = field(default_factory=list)
+    values: list[float] = field(default_factory=list)
+
+
+@dataclass
+class ExperimentConfig:
+    """One whole experiment (``experiments/run_diagram.py``)."""
+
+    task: str = "ball"
+    strategies: list[str] = field(default_factory=list)
+    """Strategies to test; empty: all that apply to the task."""
+    trials: int = 3
+    """Trials per (strategy, trajectory), differing in the measurement-noise seed."""
+    seed: int = 0
+    test_trajectories: list[float] = field(default_factory=list)
+    """Empty: the task's three (ball sizes / dumbbell heights)."""
+    training_trajectories: list[float] = field(default_factory=list)
+    """Empty: the two extremal ones of the task's three."""
+    test_steps: int = 0
+    """If > 0, run only this many steps of each test trial (--quick)."""
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    pid: PidConfig = field(default_factory=PidConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    learning: LearningConfig = field(default_factory=LearningConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    schedule: MassScheduleConfig = field(default_factory=MassScheduleConfig)
+
+
+__all__ += ["KalmanConfig", "ControlConfig", "LwprParams", "LearningConfig", "MassScheduleConfig", "ExperimentConfig"]

@@ -1,0 +1,500 @@
+"""Training data recorded under pure PID control (paper 6.5), cached on disk.
+
+One trial = one (mass context, trajectory): the arm follows the trajectory's joint spline
+under :mod:`drake_tactile.pid` control with the object's mass held constant. The samples are
+exactly the signals the estimators get at test time: the outputs of
+:class:`~drake_tactile.systems.step_measurement.StepMeasurement` (sample k = the state at
+the start of control step k, the backward-difference acceleration over the step
+(v_{k+1} - v_k)/dt, and the torque applied during it) and the
+:class:`~drake_tactile.systems.tactile.TactileSensor` reading at the end of the step (the
+time StepMeasurement reports step k), logged every step with ``VectorLogSink``s. The first
+logged sample (t = 0, no completed step) is invalid and dropped, so N steps give N samples.
+
+File format (one per trial): ``<name>.npz`` with exactly the arrays
+
+    q (N, 3) [rad], v (N, 3) [rad/s], vdot (N, 3) [rad/s^2], tau (N, 3) [N m],
+    s (N, 5) [m], mass (N,) [paper units], t (N,) [s] (t_k = k dt, the step's start)
+
+and ``<name>.json`` metadata (configs, Drake version, seed, git commit, PID tracking
+errors). Both are written atomically (temporary file + rename; the npz last, so its presence
+marks a complete entry). The name holds a hash of everything that made it
+(:func:`trial_key`), so a second identical call only checks that files exist.
+
+Dataset: :func:`load_dataset` concatenates a context's trajectories (ball: 2 x 5000 =
+10000 points; dumbbell: 2 x 6000 = 12000); :func:`split_alternate` is the paper's split
+(every second point trains, the others test).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import multiprocessing
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
+
+from drake_tactile.config import (
+    DataConfig,
+    PidConfig,
+    SceneConfig,
+    TrajectoryConfig,
+    config_hash,
+    dump_config,
+)
+import drake_tactile.scene as scene_module
+from drake_tactile.pid import add_pid, hold_torque, set_pid_integral
+from drake_tactile.scene import Scene, build_scene, check_task, set_object_mass, settle
+from drake_tactile.simulation import run_trial
+from drake_tactile.systems.step_measurement import StepMeasurement
+from drake_tactile.systems.tactile import TactileSensor
+from drake_tactile.trajectories import (
+    JointTrajectory,
+    add_desired_state_source,
+    arm_kinematics,
+    joint_trajectory,
+    parse_trajectory,
+    training_trajectories,
+)
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_CACHE_DIR = REPO_ROOT / ".cache" / "data"
+ARRAYS = ("q", "v", "vdot", "tau", "s", "mass", "t")
+"""The arrays of every data file, in this order."""
+FORMAT_VERSION = 1
+"""Bumped when the meaning of the recorded data changes (invalidates the cache)."""
+
+
+# --------------------------------------------------------------------------- configs
+
+
+@dataclass
+class CollectionConfigs:
+    """Everything that determines a recorded trial except task, mass and trajectory."""
+
+    trajectory: TrajectoryConfig = dataclasses.field(default_factory=TrajectoryConfig)
+    pid: PidConfig = dataclasses.field(default_factory=PidConfig)
+    data: DataConfig = dataclasses.field(default_factory=DataConfig)
+    scene_overrides: dict = dataclasses.field(default_factory=dict)
+    """Fields of SceneConfig other than ``task`` to change (e.g. pad stiffness)."""
+
+    def scene(self, task: str) -> SceneConfig:
+        return dataclasses.replace(SceneConfig(task=task), **self.scene_overrides)
+
+
+def check_mass(mass) -> float:
+    """A context mass as float; negative or non-finite is a ``ValueError``. (Zero is allowed:
+    ``set_object_mass`` raises it to the scene's mass floor, 1e-6.)"""
+    try:
+        m = float(mass)
+    except (TypeError, ValueError):
+        raise ValueError(f"mass must be a number, got {mass!r}") from None
+    if not np.isfinite(m) or m < 0:
+        raise ValueError(f"mass must be finite and >= 0, got {mass!r}")
+    return m
+
+
+def trial_key(task: str, mass: float, trajectory: float, configs: CollectionConfigs) -> str:
+    """Hash of everything that determines a trial's data (``workers`` excluded)."""
+    data = dataclasses.replace(configs.data, workers=0)
+    extra = f"v{FORMAT_VERSION} {task} m={mass!r} traj={trajectory!r}"
+    return config_hash(configs.scene(task), configs.trajectory, configs.pid, data, length=12) + "_" + \
+        config_hash_text(extra)
+
+
+def config_hash_text(text: str) -> str:
+    import hashlib
+
+    return hashlib.sha256(text.encode()).hexdigest()[:8]
+
+
+def trial_name(task: str, mass: float, trajectory: float, configs: CollectionConfigs) -> str:
+    return f"{task}_m{mass:.4f}_traj{trajectory:g}_{trial_key(task, mass, trajectory, configs)}"
+
+
+# --------------------------------------------------------------------------- diagram
+
+
+@dataclass
+class CollectionRig:
+    """The PID data-collection diagram of one trajectory, with handles."""
+
+    diagram: object
+    scene: Scene
+    jt: JointTrajectory
+    pid: object
+    measurement: StepMeasurement
+    tactile: TactileSensor
+    loggers: dict
+    """VectorLogSinks of ``x``, ``tau``, ``valid`` (StepMeasurement) and ``s`` (TactileSensor)."""
+    simulator: Simulator
+
+
+@contextlib.contextmanager
+def _unsampled_output_ports():
+    """Builds the plant with ``use_sampled_output_ports=False`` (TEMPORARY shim until
+    scene.plant_config sets it; then this is a no-op).
+
+    Measured on Drake 1.51.1: with the default (True) the plant's state output port, read by
+    other systems' discrete updates at t_k, already reports the state after the step
+    x_{k+1}: StepMeasurement latched x_{k+1} (its acceleration was identically 0) and the
+    PID loop differed from tau_k = PID(x_k). With False, tau_k = PID(x_k) and the measured
+    acceleration equals np.diff(v)/dt exactly (tests/test_data.py)."""
+    original = scene_module.plant_config
+    if not original(SceneConfig()).use_sampled_output_ports:
+        yield
+        return
+
+    def patched(config):
+        plant_config = original(config)
+        plant_config.use_sampled_output_ports = False
+        return plant_config
+
+    scene_module.plant_config = patched
+    try:
+        yield
+    finally:
+        scene_module.plant_config = original
+
+
+def build_collection_rig(task: str, jt: JointTrajectory, configs: CollectionConfigs) -> CollectionRig:
+    """plant + TrajectorySource -> PidController -> plant; StepMeasurement and TactileSensor
+    on the plant's outputs; a VectorLogSink per measured signal, published every step."""
+    scene_config = configs.scene(task)
+    dt = scene_config.time_step
+    if abs(configs.trajectory.time_step - dt) > 1e-15:
+        raise ValueError(f"trajectory time_step {configs.trajectory.time_step} != plant time_step {dt}")
+    builder = DiagramBuilder()
+    with _unsampled_output_ports():
+        scene = build_scene(builder, scene_config)
+    plant = scene.plant
+    _, demux = add_desired_state_source(builder, jt.traj)
+    pid = add_pid(builder, scene, demux.get_output_port(0), configs.pid)
+    n_steps = jt.n_steps
+    meas = builder.AddNamedSystem(
+        "step_measurement",
+        StepMeasurement(n_joints=len(scene.arm_joints), time_step=dt, tau_noise_std=configs.data.tau_noise_std,
+                        seed=configs.data.seed, n_steps_max=n_steps + 10),
+    )
+    builder.Connect(plant.get_state_output_port(scene.arm), meas.GetInputPort("state"))
+    builder.Connect(pid.get_output_port_control(), meas.GetInputPort("tau"))
+    tactile = builder.AddNamedSystem(
+        "tactile",
+        TactileSensor(scene.pad_rest, scene.pad_state_indices(), noise_std=configs.data.tactile_noise_std,
+                      seed=configs.data.seed + 1, time_step=dt, noise_steps=n_steps + 10),
+    )
+    builder.Connect(plant.get_state_output_port(scene.gripper), tactile.get_input_port())
+    loggers = {
+        "x": LogVectorOutput(meas.GetOutputPort("x"), builder, dt),
+        "tau": LogVectorOutput(meas.GetOutputPort("tau"), builder, dt),
+        "valid": LogVectorOutput(meas.GetOutputPort("valid"), builder, dt),
+        "s": LogVectorOutput(tactile.get_output_port(), builder, dt),
+    }
+    for name, logger in loggers.items():
+        logger.set_name(f"log_{name}")
+    diagram = builder.Build()
+    diagram.set_name(f"pid_collection_{task}")
+    return CollectionRig(diagram, scene, jt, pid, meas, tactile, loggers, Simulator(diagram))
+
+
+def initialize_trial(rig: CollectionRig, mass: float) -> np.ndarray:
+    """Sets the rig's context for a trial at ``mass``: pads and object at rest with the arm
+    still at the trajectory's start pose, the PID integral holding it against gravity, the
+    step measurement latched at that state. Returns the hold torque."""
+    sim = rig.simulator
+    context = sim.get_mutable_context()
+    rig.diagram.SetDefaultContext(context)
+    context.SetTime(0.0)
+    scene = rig.scene
+    plant_context = scene.plant.GetMyMutableContextFromRoot(context)
+    set_object_mass(scene, plant_context, check_mass(mass))
+    q0 = rig.jt.q0()
+    settle(scene, plant_context, q0)
+    tau_hold = hold_torque(scene, plant_context)
+    set_pid_integral(rig.pid, rig.pid.GetMyMutableContextFromRoot(context), tau_hold)
+    rig.measurement.initialize(rig.measurement.GetMyMutableContextFromRoot(context), q0, np.zeros(3), tau_hold)
+    for logger in rig.loggers.values():
+        logger.FindMutableLog(context).Clear()
+    sim.Initialize()
+    return tau_hold
+
+
+def record_trial(rig: CollectionRig, mass: float, n_steps: int | None = None, mass_fn=None) -> dict:
+    """Runs one PID trial (``n_steps`` steps, default the whole trajectory) and returns the
+    sample arrays (:data:`ARRAYS`), first invalid sample dropped."""
+    n_steps = rig.jt.n_steps if n_steps is None else int(n_steps)
+    initialize_trial(rig, mass)
+    masses = run_trial(rig.simulator, rig.scene, n_steps, mass_fn)
+    context = rig.simulator.get_context()
+    logs = {k: lg.FindLog(context) for k, lg in rig.loggers.items()}
+    times = logs["x"].sample_times()
+    if times.size != n_steps + 1:
+        raise RuntimeError(f"expected {n_steps + 1} logged samples, got {times.size}")
+    valid = logs["valid"].data()[0] > 0.5
+    if valid[0] or not np.all(valid[1:]):
+        raise RuntimeError("unexpected StepMeasurement validity pattern")
+    x = logs["x"].data()[:, 1:].T
+    n = len(rig.scene.arm_joints)
+    dt = rig.scene.config.time_step
+    return {
+        "q": x[:, :n].copy(),
+        "v": x[:, n:2 * n].copy(),
+        "vdot": x[:, 2 * n:].copy(),
+        "tau": logs["tau"].data()[:, 1:].T.copy(),
+        "s": logs["s"].data()[:, 1:].T.copy(),
+        "mass": masses.copy(),
+        "t": np.arange(n_steps) * dt,
+    }
+
+
+def tracking_errors(rig: CollectionRig, arrays: dict) -> dict:
+    """PID tracking: joint error q_k - q_d(t_k) [rad] and hand error |p(q_k) - p_d(t_k)| [m]."""
+    jt = rig.jt
+    n = arrays["q"].shape[0]
+    q_d = jt.q[:n]
+    e_q = arrays["q"] - q_d
+    kin = arm_kinematics(rig.scene.task)
+    p = np.array([kin.position(q) for q in arrays["q"]])
+    e_p = np.linalg.norm(p - jt.path.p[:n], axis=1)
+    return {
+        "joint_rmse": np.sqrt(np.mean(e_q**2, axis=0)).tolist(),
+        "joint_max": np.max(np.abs(e_q), axis=0).tolist(),
+        "hand_rmse": float(np.sqrt(np.mean(e_p**2))),
+        "hand_max": float(np.max(e_p)),
+    }
+
+
+# --------------------------------------------------------------------------- files
+
+
+def _git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True,
+                              timeout=5).stdout.strip() or "unknown"
+    except Exception:  # noqa: BLE001 - metadata only
+        return "unknown"
+
+
+def _drake_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("drake")
+    except Exception:  # noqa: BLE001
+        return "unknown"
+
+
+def _atomic_write(path: Path, write) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save_trial(path: Path, arrays: dict, metadata: dict) -> Path:
+    """Writes ``path`` (.npz, exactly :data:`ARRAYS`) and its .json metadata atomically."""
+    path = Path(path)
+    missing = set(ARRAYS) ^ set(arrays)
+    if missing:
+        raise ValueError(f"arrays must be exactly {ARRAYS}; mismatch: {sorted(missing)}")
+    _atomic_write(path.with_suffix(".json"), lambda f: f.write(json.dumps(metadata, indent=1).encode()))
+    _atomic_write(path, lambda f: np.savez(f, **{k: arrays[k] for k in ARRAYS}))
+    return path
+
+
+def load_trial(path) -> tuple[dict, dict]:
+    """(arrays, metadata) of a data file written by :func:`save_trial`."""
+    path = Path(path)
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta_path = path.with_suffix(".json")
+    metadata = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    return arrays, metadata
+
+
+# --------------------------------------------------------------------------- collection
+
+
+def _collect_one(job) -> tuple[str, float, dict]:
+    """Worker: record one (task, mass, trajectory) trial and write it. Returns (path, wall
+    time, tracking errors)."""
+    task, mass, trajectory, configs, path = job
+    t0 = time.perf_counter()
+    jt = joint_trajectory(task, trajectory, configs.trajectory)
+    rig = build_collection_rig(task, jt, configs)
+    n_steps = jt.n_steps if configs.data.max_steps <= 0 else min(jt.n_steps, configs.data.max_steps)
+    arrays = record_trial(rig, mass, n_steps)
+    errors = tracking_errors(rig, arrays)
+    metadata = {
+        "task": task,
+        "mass": mass,
+        "mass_set": float(arrays["mass"][0]),
+        "trajectory": trajectory,
+        "n_samples": int(n_steps),
+        "key": trial_key(task, mass, trajectory, configs),
+        "format_version": FORMAT_VERSION,
+        "drake_version": _drake_version(),
+        "git_commit": _git_commit(),
+        "seed": configs.data.seed,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
+        "config": {
+            "scene": dump_config(configs.scene(task)),
+            "trajectory": dump_config(configs.trajectory),
+            "pid": dump_config(configs.pid),
+            "data": dump_config(configs.data),
+        },
+        "peak_hand_speed": jt.path.peak_speed,
+        "peak_hand_acceleration": jt.path.peak_acceleration,
+        "tracking": errors,
+        "wall_time_s": time.perf_counter() - t0,
+        "arrays": {
+            "q": "measured joint angles at the start of step k [rad]",
+            "v": "measured joint velocities at the start of step k [rad/s]",
+            "vdot": "(v_{k+1} - v_k)/dt, the acceleration over step k [rad/s^2]",
+            "tau": "torque applied during step k (+ measurement noise) [N m]",
+            "s": "tactile readings at the end of step k (t_{k+1}) [m]",
+            "mass": "true object mass during step k (after the 1e-6 floor)",
+            "t": "t_k = k dt, start of step k [s]",
+        },
+    }
+    save_trial(Path(path), arrays, metadata)
+    return path, time.perf_counter() - t0, errors
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def collect(
+    task: str,
+    masses,
+    trajectories=None,
+    configs: CollectionConfigs | None = None,
+    *,
+    cache_dir=None,
+    progress: bool = True,
+) -> list[Path]:
+    """Records (or finds in the cache) one file per (mass context, trajectory); returns the
+    paths ordered mass-major, trajectory-minor.
+
+    ``trajectories`` default to the task's two training trajectories. Uncached trials run in
+    up to ``configs.data.workers`` processes; each trajectory's workspace is checked (reach,
+    IK) before any simulation. Progress goes to stderr.
+    """
+    check_task(task)
+    configs = configs or CollectionConfigs()
+    masses = [check_mass(m) for m in masses]
+    if not masses:
+        raise ValueError("no masses given")
+    if trajectories is None:
+        trajectories = training_trajectories(task, configs.trajectory)
+    trajectories = [parse_trajectory(task, tr, configs.trajectory) for tr in trajectories]
+    cache_dir = Path(cache_dir) if cache_dir is not None else DEFAULT_CACHE_DIR
+    jobs, paths = [], []
+    for m in masses:
+        for tr in trajectories:
+            path = cache_dir / (trial_name(task, m, tr, configs) + ".npz")
+            paths.append(path)
+            if not (path.is_file() and path.with_suffix(".json").is_file()):
+                jobs.append((task, m, tr, configs, str(path)))
+    if not jobs:
+        if progress:
+            _log(f"collect {task}: all {len(paths)} trials cached in {cache_dir}")
+        return paths
+    # Reject paths the arm cannot follow before any simulation (raises WorkspaceError).
+    for tr in sorted({j[2] for j in jobs}):
+        joint_trajectory(task, tr, configs.trajectory)
+    t0 = time.perf_counter()
+    if progress:
+        _log(f"collect {task}: {len(jobs)} of {len(paths)} trials to record ({len(paths) - len(jobs)} cached), "
+             f"{min(configs.data.workers, len(jobs))} worker(s)")
+    workers = max(1, min(int(configs.data.workers), len(jobs)))
+
+    def report(i, result):
+        if progress:
+            path, wall, err = result
+            _log(f"  [{i}/{len(jobs)}] {Path(path).name}: {wall:.1f} s, hand rmse {err['hand_rmse'] * 1e3:.3f} mm "
+                 f"(max {err['hand_max'] * 1e3:.3f} mm)")
+
+    if workers == 1:
+        for i, job in enumerate(jobs, 1):
+            report(i, _collect_one(job))
+    else:
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+            for i, result in enumerate(pool.imap_unordered(_collect_one, jobs), 1):
+                report(i, result)
+    if progress:
+        _log(f"collect {task}: done in {time.perf_counter() - t0:.1f} s -> {cache_dir}")
+    return paths
+
+
+# --------------------------------------------------------------------------- datasets
+
+
+@dataclass
+class Dataset:
+    """Per mass context, the concatenation of its trajectories' samples."""
+
+    task: str
+    masses: list[float]
+    trajectories: list[float]
+    contexts: list[dict]
+    """contexts[i]: the arrays (:data:`ARRAYS`) of masses[i], trajectories concatenated."""
+    paths: list[Path]
+
+    def x(self, i: int) -> np.ndarray:
+        """Regression input (q, v, vdot) of context i, (N, 9)."""
+        c = self.contexts[i]
+        return np.hstack([c["q"], c["v"], c["vdot"]])
+
+    def xs(self, i: int) -> np.ndarray:
+        """Sensor-augmented input (q, v, vdot, s) of context i, (N, 14)."""
+        return np.hstack([self.x(i), self.contexts[i]["s"]])
+
+    def stacked(self) -> dict:
+        """All contexts concatenated (e.g. the direct map's unlabelled 12 contexts)."""
+        return {k: np.concatenate([c[k] for c in self.contexts]) for k in ARRAYS}
+
+
+def load_dataset(task: str, masses, trajectories=None, configs: CollectionConfigs | None = None, *,
+                 cache_dir=None, progress: bool = True) -> Dataset:
+    """Collects (cached) and loads the data of ``masses`` x ``trajectories``."""
+    configs = configs or CollectionConfigs()
+    masses = [check_mass(m) for m in masses]
+    if trajectories is None:
+        trajectories = training_trajectories(task, configs.trajectory)
+    trajectories = [parse_trajectory(task, tr, configs.trajectory) for tr in trajectories]
+    paths = collect(task, masses, trajectories, configs, cache_dir=cache_dir, progress=progress)
+    contexts = []
+    n_tr = len(trajectories)
+    for i in range(len(masses)):
+        parts = [load_trial(p)[0] for p in paths[i * n_tr:(i + 1) * n_tr]]
+        contexts.append({k: np.concatenate([p[k] for p in parts]) for k in ARRAYS})
+    return Dataset(task, masses, trajectories, contexts, paths)
+
+
+def split_alternate(arrays: dict) -> tuple[dict, dict]:
+    """The paper's split (6.5): even-indexed points train, odd-indexed points test."""
+    return ({k: np.asarray(a)[0::2] for k, a in arrays.items()},
+            {k: np.asarray(a)[1::2] for k, a in arrays.items()})
+
+
+def direct_map_masses() -> list[float]:
+    """The 12 unlabelled contexts of the direct map: 0.005, 0.01, ..., 0.06."""
+    return [round(0.005 * i, 3) for i in range(1, 13)]
