@@ -169,16 +169,18 @@ class PidConfig:
     initialised to hold the arm against gravity, otherwise negligible). The composite test
     controller uses 1 % (ball) / 4 % (dumbbell) of kp and kd.
 
-    Chosen for the light arm (0.205 + up to 0.06 object): kp = 2000 N m/rad gives a joint
-    natural frequency of ~ 200-450 rad/s; kd = 6 N m s/rad damps it (zeta ~ 0.3-0.8) while
-    keeping kd dt / I below the explicit-discretisation limit at dt = 1 ms; with these the
-    hand RMSE on the full paths is well below 1 mm (see tests/test_pid.py)."""
+    Chosen for the light arm (0.205 + up to 0.06 object): kp = 2000 N m/rad (joint natural
+    frequencies ~ 200-600 rad/s); kd = 3 N m s/rad damps it while keeping kd dt / I_min below
+    the explicit-discretisation limit 2 at dt = 1 ms (kd = 6 chattered with the heavy
+    dumbbell: period-2 torque oscillation of +-20 N m); ki = 50 N m/(rad s). Measured hand
+    tracking (grasp-frame origin) on the full paths: RMSE 0.02-0.1 mm, max < 0.3 mm at
+    m = 0.005 ... 0.06 (bound tested: RMSE < 1 mm, max < 2 mm; tests/test_pid.py)."""
 
     kp: list[float] = field(default_factory=lambda: [2000.0, 2000.0, 2000.0])
     """Proportional gains [N m/rad]."""
     ki: list[float] = field(default_factory=lambda: [50.0, 50.0, 50.0])
     """Integral gains [N m/(rad s)]; the integral starts at tau_hold / ki."""
-    kd: list[float] = field(default_factory=lambda: [6.0, 6.0, 6.0])
+    kd: list[float] = field(default_factory=lambda: [3.0, 3.0, 3.0])
     """Derivative gains [N m s/rad]."""
 
 

@@ -40,13 +40,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 
-@dataclass
-class KalmanConfig:
-    """Kalman mass-estimator knobs: initial mean m0, initial variance Q0,
-    transition noise Omega (paper 6.4: 1e-9)."""
-    m0: float = 0.0175
-    Q0: float = 1e-2
-    Omega: float = 1e-9
+from drake_tactile.config import KalmanConfig  # noqa: E402  (re-exported)
 
 
 def kalman_mass_update(m, Q, y, g, h, var, Omega):

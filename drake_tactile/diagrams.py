@@ -1,0 +1,50 @@
+"""Graphviz exports of each strategy's test diagram, for review.
+
+Always writes ``<task>_<strategy>.dot`` (Drake's ``GetGraphvizString``); renders
+``.svg`` with Graphviz's ``dot`` binary when it is installed (a system package, e.g.
+``apt-get install graphviz``), and otherwise says so once, in one line.
+"""
+
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from drake_tactile.strategies import build_test_rig
+from drake_tactile.trajectories import joint_trajectory
+
+_warned = False
+
+
+def render_svg(dot_path: Path) -> Path | None:
+    """``dot -Tsvg`` next to ``dot_path``; None (and one message) without Graphviz."""
+    global _warned
+    exe = shutil.which("dot")
+    if exe is None:
+        if not _warned:
+            print("graphviz 'dot' not found: wrote .dot files only (apt-get install graphviz to render .svg)",
+                  file=sys.stderr)
+            _warned = True
+        return None
+    svg = dot_path.with_suffix(".svg")
+    subprocess.run([exe, "-Tsvg", str(dot_path), "-o", str(svg)], check=True, capture_output=True)
+    return svg
+
+
+def write_diagram(diagram, path: Path, max_depth: int = 1) -> list[Path]:
+    """Writes ``path`` (.dot) and, where possible, its .svg; returns the files written."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(diagram.GetGraphvizString(max_depth=max_depth))
+    svg = render_svg(path)
+    return [path] + ([svg] if svg else [])
+
+
+def export_strategy_diagrams(config, models, out_dir: Path) -> list[Path]:
+    """One diagram per strategy of the (resolved) ``config``, on its first test trajectory."""
+    jt = joint_trajectory(config.task, config.test_trajectories[0], config.trajectory)
+    written = []
+    for strategy in config.strategies:
+        rig = build_test_rig(strategy, config.scene, jt, models, config.control, config.pid)
+        written += write_diagram(rig.diagram, Path(out_dir) / f"{config.task}_{strategy}.dot")
+    return written

@@ -1,0 +1,329 @@
+"""Runs a whole experiment: data -> learned maps -> test trials of every strategy -> results.
+
+``run_experiment(config, out_dir)`` is the library API behind ``experiments/run_diagram.py``.
+Data and trained models are cached on disk (``.cache/``) keyed by the configs that made
+them; test trials run in up to ``config.data.workers`` processes; every trial's traces are
+saved (``traces/*.npz``) so the figures are drawn from saved results (``plots.py``).
+
+Metrics of a trial (``metrics.json``, documented in the README):
+
+* ``mass_nmse``: mean (m_hat - m)^2 / var(m) over the trial (null without an estimate);
+  ``mass_nmse_first2000`` / ``mass_nmse_last2000``: the same over the first / last 2000
+  steps, normalised by the variance of m over the whole trial;
+* ``ee_tracking_rmse_m`` / ``ee_tracking_max_m``: hand (grasp centre) position error
+  against the desired path; ``ee_tracking_rmse_last2000_m`` over the last 2000 steps;
+* ``torque_rmse_vs_oracle``: RMS over steps and joints of the applied torque minus the
+  oracle's feed-forward at the same desired and measured state and the true mass [N m].
+"""
+
+import dataclasses
+import json
+import multiprocessing
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from drake_tactile.config import ExperimentConfig, SceneConfig, config_hash, dump_config
+from drake_tactile.data import CollectionConfigs, load_dataset
+from drake_tactile.learning import train_direct, train_linear_in_mass
+from drake_tactile.scene import check_task
+from drake_tactile.simulation import run_trial
+from drake_tactile.strategies import ESTIMATING, STRATEGIES, Models, build_test_rig, check_strategy, initialize_rig, needs
+from drake_tactile.systems.oracle import OracleFeedforward
+from drake_tactile.trajectories import arm_kinematics, joint_trajectory, trajectory_names, training_trajectories
+
+TAIL = 2000
+"""Steps of the 'late' window of the dumbbell metrics (the heavy, swinging part)."""
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+# ----------------------------------------------------------------------------- config
+
+
+def resolve(config: ExperimentConfig) -> ExperimentConfig:
+    """Fills the task-dependent defaults (strategies, trajectories, schedule) in a copy."""
+    c = dataclasses.replace(config)
+    check_task(c.task)
+    c.scene = dataclasses.replace(c.scene, task=c.task)
+    if not c.strategies:
+        c.strategies = [s for s in STRATEGIES if not (c.task == "dumbbell" and s == "fixed_mass")]
+    for s in c.strategies:
+        check_strategy(s)
+    if not c.test_trajectories:
+        c.test_trajectories = trajectory_names(c.task, c.trajectory)
+    if not c.training_trajectories:
+        c.training_trajectories = training_trajectories(c.task, c.trajectory)
+    sched = dataclasses.replace(c.schedule)
+    if sched.kind == "linear":
+        start, end = {"ball": (0.03, 0.0), "dumbbell": (0.0, 0.06)}[c.task]
+        sched.start = start if sched.start < 0 else sched.start
+        sched.end = end if sched.end < 0 else sched.end
+    elif sched.kind == "sine":
+        sched.start = 0.015 if sched.start < 0 else sched.start
+    elif sched.kind == "steps":
+        if not sched.values or len(sched.values) != len(sched.times) + 1:
+            raise ValueError("schedule kind 'steps' needs len(values) == len(times) + 1")
+    else:
+        raise ValueError(f"unknown schedule kind {sched.kind!r}; valid: linear, sine, steps")
+    c.schedule = sched
+    if c.trials < 1:
+        raise ValueError("trials must be >= 1")
+    return c
+
+
+def mass_schedule(config: ExperimentConfig, n_steps: int) -> np.ndarray:
+    """The true mass of every control step of a test trial (config must be resolved)."""
+    s = config.schedule
+    dt = config.scene.time_step
+    t = np.arange(n_steps) * dt
+    if s.kind == "linear":
+        m = s.start + (s.end - s.start) * np.arange(n_steps) / max(n_steps - 1, 1)
+    elif s.kind == "sine":
+        m = s.start + s.amplitude * np.sin(2 * np.pi * t / s.period)
+    else:
+        m = np.asarray(s.values, dtype=float)[np.searchsorted(np.asarray(s.times, dtype=float), t, side="right")]
+    if np.any(m < 0) or not np.all(np.isfinite(m)):
+        raise ValueError("the mass schedule goes negative or non-finite")
+    return m
+
+
+def collection_configs(config: ExperimentConfig) -> CollectionConfigs:
+    default = SceneConfig(task=config.task)
+    overrides = {
+        f.name: getattr(config.scene, f.name)
+        for f in dataclasses.fields(SceneConfig)
+        if f.name != "task" and getattr(config.scene, f.name) != getattr(default, f.name)
+    }
+    return CollectionConfigs(trajectory=config.trajectory, pid=config.pid, data=config.data, scene_overrides=overrides)
+
+
+# ----------------------------------------------------------------------------- models
+
+
+def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Models, dict]:
+    """Collects (cached) the data and trains (cached) the maps the strategies need.
+
+    Returns the models and a ``regression`` record: held-out nMSE per output per map."""
+    wanted = {m for s in config.strategies for m in needs(s)}
+    cc = collection_configs(config)
+    m1, m2 = config.learning.m1, config.learning.m2_for(config.task)
+    models, regression = Models(), {}
+    noise_tau = config.control.tau_noise_std**2
+    noise_s = config.control.sensor_noise_std**2
+    if wanted & {"torque", "sensor"}:
+        ds = load_dataset(config.task, [m1, m2], config.training_trajectories, cc, progress=progress)
+        if "torque" in wanted:
+            models.torque, maps = train_linear_in_mass("torque", ds, "tau", config.learning.torque, m1, m2, noise_tau, progress=progress)
+            for m, tm in zip((m1, m2), maps):
+                regression[f"torque_m{m:g}"] = {"nmse": tm.nmse_test, "receptive_fields": tm.n_receptive_fields,
+                                                "train_seconds": tm.train_seconds}
+        if "sensor" in wanted:
+            models.sensor, maps = train_linear_in_mass("sensor", ds, "s", config.learning.sensor, m1, m2, noise_s, progress=progress)
+            for m, tm in zip((m1, m2), maps):
+                regression[f"sensor_m{m:g}"] = {"nmse": tm.nmse_test, "receptive_fields": tm.n_receptive_fields,
+                                                "train_seconds": tm.train_seconds}
+    if "direct" in wanted:
+        ds = load_dataset(config.task, config.learning.direct_masses, config.training_trajectories, cc, progress=progress)
+        tm = train_direct(ds, config.learning.direct, progress=progress)
+        models.direct = tm.model
+        regression["direct"] = {"nmse": tm.nmse_test, "receptive_fields": tm.n_receptive_fields,
+                                "train_seconds": tm.train_seconds}
+    return models, regression
+
+
+# ----------------------------------------------------------------------------- trials
+
+
+def _nmse(est, true, var):
+    return float(np.mean((est - true) ** 2) / var) if var > 0 else None
+
+
+def run_test_trial(config: ExperimentConfig, models: Models, strategy: str, trajectory: float, trial: int
+                   ) -> tuple[dict, dict]:
+    """One closed-loop test trial (a fresh diagram, ~0.1 s to build); returns (metrics, traces).
+
+    Trials differ in the seed of the torque and sensor measurement noise."""
+    jt = joint_trajectory(config.task, trajectory, config.trajectory)
+    n_steps = jt.n_steps if config.test_steps <= 0 else min(jt.n_steps, config.test_steps)
+    masses = mass_schedule(config, jt.n_steps)[:n_steps]
+    seed = config.seed * 1000 + trial
+    rig = build_test_rig(strategy, config.scene, jt, models, config.control, config.pid, true_masses=masses, seed=seed)
+    initialize_rig(rig, masses[0], config.control)
+    t0 = time.perf_counter()
+    run_trial(rig.simulator, rig.scene, n_steps, lambda k, t: masses[k])
+    wall = time.perf_counter() - t0
+    return _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall)
+
+
+def _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall):
+    context = rig.simulator.get_context()
+    logs = {k: lg.FindLog(context) for k, lg in rig.loggers.items()}
+    # Logged at t_0 ... t_n: sample k+1 is the state after step k. Tracking uses t_1..t_n.
+    plant = rig.scene.plant
+    nq = plant.num_positions()
+    state = logs["state"].data().T[1:n_steps + 1]
+    arm_q = np.array([j.position_start() for j in rig.scene.arm_joints])
+    kin = arm_kinematics(config.task)
+    p = np.array([kin.position(q) for q in state[:, arm_q]])
+    p_d = rig.jt.path.p[1:n_steps + 1]
+    err = np.linalg.norm(p - p_d, axis=1)
+    tau = logs["tau"].data().T[:n_steps]  # applied during step k (logged at t_k)
+    x_d = logs["x_desired"].data().T[:n_steps]
+    x_all = logs["state"].data().T[:n_steps]
+    oracle = _oracle(config.scene)
+    tau_or = np.array([oracle.torque(x_d[k], x_all[k], masses[k]) for k in range(n_steps)])
+    rec = {
+        "strategy": strategy,
+        "trajectory": float(trajectory),
+        "trial": int(trial),
+        "steps": int(n_steps),
+        "ee_tracking_rmse_m": float(np.sqrt(np.mean(err**2))),
+        "ee_tracking_max_m": float(err.max()),
+        "ee_tracking_rmse_last2000_m": float(np.sqrt(np.mean(err[-TAIL:] ** 2))),
+        "torque_rmse_vs_oracle": float(np.sqrt(np.mean((tau - tau_or) ** 2))),
+        "mass_nmse": None,
+        "mass_nmse_first2000": None,
+        "mass_nmse_last2000": None,
+        "wall_s": wall,
+        "us_per_step": wall / n_steps * 1e6,
+    }
+    traces = {"t": np.arange(1, n_steps + 1) * config.scene.time_step, "m_true": masses, "p": p, "p_d": p_d,
+              "tau": tau, "tau_oracle": tau_or, "s": logs["s"].data().T[1:n_steps + 1]}
+    if rig.scene.hinge is not None:
+        traces["hinge"] = state[:, rig.scene.hinge.position_start()]
+    if strategy in ESTIMATING:
+        # The estimate logged at t_{k+1} has seen steps 0..k-1 (one-step pipeline); compare
+        # it with the true mass of step k.
+        m_hat = logs["mass_hat"].data()[0][1:n_steps + 1]
+        var = float(np.var(masses))
+        rec["mass_nmse"] = _nmse(m_hat, masses, var)
+        rec["mass_nmse_first2000"] = _nmse(m_hat[:TAIL], masses[:TAIL], var)
+        rec["mass_nmse_last2000"] = _nmse(m_hat[-TAIL:], masses[-TAIL:], var)
+        traces["m_hat"] = m_hat
+        traces["m_var"] = logs["mass_var"].data()[0][1:n_steps + 1]
+    return rec, traces
+
+
+_ORACLES: dict = {}
+
+
+def _oracle(scene_config: SceneConfig) -> OracleFeedforward:
+    key = dump_config(scene_config)
+    if key not in _ORACLES:
+        _ORACLES[key] = OracleFeedforward(scene_config)
+    return _ORACLES[key]
+
+
+def _trial_worker(args):
+    config_yaml, jobs, out_dir = args
+    from drake_tactile.config import ExperimentConfig as EC
+    from pydrake.common.yaml import yaml_load_typed
+
+    config = yaml_load_typed(schema=EC, data=config_yaml)
+    models, _ = prepare_models(config, progress=False)
+    results = []
+    for strategy, trajectory, trial in jobs:
+        rec, traces = run_test_trial(config, models, strategy, trajectory, trial)
+        name = f"{strategy}_traj{trajectory:g}_trial{trial}.npz"
+        np.savez(Path(out_dir) / "traces" / name, **traces)
+        results.append(rec)
+        print(f"  {strategy:>12} traj {trajectory:g} trial {trial}: ee rmse {rec['ee_tracking_rmse_m'] * 1e3:.3f} mm"
+              + (f", mass nMSE {rec['mass_nmse']:.2e}" if rec["mass_nmse"] is not None else "")
+              + f" ({rec['wall_s']:.1f} s)", file=sys.stderr, flush=True)
+    return results
+
+
+# ----------------------------------------------------------------------------- experiment
+
+
+def versions() -> dict:
+    import numpy
+    import pydrake
+
+    return {"python": platform.python_version(), "drake": getattr(pydrake, "__version__", "unknown"),
+            "numpy": numpy.__version__}
+
+
+def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: Path | None = None) -> dict:
+    """The whole experiment; writes results to ``out_dir`` and returns the metrics."""
+    t_start = time.perf_counter()
+    config = resolve(config)
+    out_dir = Path(out_dir)
+    (out_dir / "traces").mkdir(parents=True, exist_ok=True)
+    (out_dir / "config.yaml").write_text(dump_config(config))
+    _log(f"[1/4] data + models for {config.task}: strategies {', '.join(config.strategies)}")
+    t0 = time.perf_counter()
+    models, regression = prepare_models(config)
+    t_models = time.perf_counter() - t0
+    _log(f"[2/4] diagrams -> {out_dir / 'diagrams'}")
+    from drake_tactile.diagrams import export_strategy_diagrams
+
+    export_strategy_diagrams(config, models, out_dir / "diagrams")
+    if export_diagrams is not None:
+        export_strategy_diagrams(config, models, Path(export_diagrams))
+    jobs = [(s, tr, k) for s in config.strategies for tr in config.test_trajectories for k in range(config.trials)]
+    workers = max(1, min(config.data.workers, len(jobs)))
+    _log(f"[3/4] {len(jobs)} test trials on {workers} worker(s)")
+    t0 = time.perf_counter()
+    chunks = [jobs[i::workers] for i in range(workers)]
+    cfg_yaml = dump_config(config)
+    if workers == 1:
+        results = _trial_worker((cfg_yaml, jobs, str(out_dir)))
+    else:
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+            results = [r for part in pool.map(_trial_worker, [(cfg_yaml, c, str(out_dir)) for c in chunks]) for r in part]
+    t_test = time.perf_counter() - t0
+    order = {(s, tr, k): i for i, (s, tr, k) in enumerate(jobs)}
+    results.sort(key=lambda r: order[(r["strategy"], r["trajectory"], r["trial"])])
+    metrics = {
+        "task": config.task,
+        "config_hash": config_hash(config),
+        "versions": versions(),
+        "regression": regression,
+        "trials": results,
+        "summary": summarize(results),
+        "timing_s": {"data_and_models": t_models, "test": t_test, "total": None},
+    }
+    _log("[4/4] figures")
+    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))
+    from drake_tactile.figures import plot_results
+
+    plot_results(out_dir)
+    metrics["timing_s"]["total"] = time.perf_counter() - t_start
+    (out_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))
+    return metrics
+
+
+def summarize(results: list[dict]) -> list[dict]:
+    """Per (strategy, trajectory): mean, min and max over trials of the main metrics."""
+    rows = {}
+    for r in results:
+        rows.setdefault((r["strategy"], r["trajectory"]), []).append(r)
+    out = []
+    for (s, tr), rs in rows.items():
+        row = {"strategy": s, "trajectory": tr, "trials": len(rs)}
+        for k in ("ee_tracking_rmse_m", "ee_tracking_rmse_last2000_m", "mass_nmse", "mass_nmse_first2000",
+                  "mass_nmse_last2000", "torque_rmse_vs_oracle", "us_per_step"):
+            vals = [r[k] for r in rs if r[k] is not None]
+            row[k] = {"mean": float(np.mean(vals)), "min": float(np.min(vals)), "max": float(np.max(vals))} if vals else None
+        out.append(row)
+    return out
+
+
+def summary_table(metrics: dict) -> str:
+    lines = [f"{'strategy':>12} {'traj':>6} {'ee rmse [mm]':>13} {'last2000 [mm]':>14} {'mass nMSE (min..max)':>26} {'tau rmse':>9}"]
+    for row in metrics["summary"]:
+        m = row["mass_nmse"]
+        mass = f"{m['mean']:.2e} ({m['min']:.1e}..{m['max']:.1e})" if m else "-"
+        lines.append(
+            f"{row['strategy']:>12} {row['trajectory']:>6g} {row['ee_tracking_rmse_m']['mean'] * 1e3:>13.3f} "
+            f"{row['ee_tracking_rmse_last2000_m']['mean'] * 1e3:>14.3f} {mass:>26} {row['torque_rmse_vs_oracle']['mean']:>9.4f}"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,129 @@
+"""The paper's result figures, drawn from a saved results folder (metrics.json + traces/).
+
+Ball: Figs. 7-10 (mass estimate against truth per trajectory, dynamics and tactile, with
+the nMSE min/max over trials as an inset) and Fig. 11 (hand paths). Dumbbell: Fig. 12
+(mass inference while the dumbbell swings), Fig. 13 (hand paths) and the hinge angle.
+"""
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def _trace(out_dir: Path, strategy, trajectory, trial=0):
+    path = out_dir / "traces" / f"{strategy}_traj{trajectory:g}_trial{trial}.npz"
+    return dict(np.load(path)) if path.is_file() else None
+
+
+def plot_mass_estimates(out_dir: Path, metrics: dict, strategy: str, fname: str, title: str) -> Path | None:
+    trials = [r for r in metrics["trials"] if r["strategy"] == strategy]
+    if not trials:
+        return None
+    trajectories = sorted({r["trajectory"] for r in trials})
+    fig, axes = plt.subplots(1, len(trajectories), figsize=(4.2 * len(trajectories), 3.4), squeeze=False)
+    for ax, tr in zip(axes[0], trajectories):
+        rs = [r for r in trials if r["trajectory"] == tr]
+        for r in rs:
+            d = _trace(out_dir, strategy, tr, r["trial"])
+            ax.plot(d["t"], d["m_hat"], lw=0.8, alpha=0.8, label=f"estimate (trial {r['trial']})")
+        ax.plot(d["t"], d["m_true"], "k--", lw=1.2, label="true mass")
+        vals = [r["mass_nmse"] for r in rs]
+        ax.set_title(f"trajectory {tr:g}: nMSE {np.mean(vals):.2e} [{min(vals):.1e}, {max(vals):.1e}]", fontsize=8)
+        ax.set_xlabel("time [s]")
+        ax.set_ylabel("mass")
+        top = max(d["m_true"].max(), 1e-3) * 1.6
+        ax.set_ylim(-0.2 * top, top)
+    axes[0][0].legend(fontsize=6)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path = out_dir / fname
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_hand_paths(out_dir: Path, metrics: dict, fname: str, title: str, plane=(1, 2)) -> Path:
+    trials = metrics["trials"]
+    trajectories = sorted({r["trajectory"] for r in trials})
+    strategies = list(dict.fromkeys(r["strategy"] for r in trials))
+    fig, ax = plt.subplots(figsize=(6, 6))
+    styles = {"pid_low_gain": ("tab:gray", ":"), "fixed_mass": ("tab:orange", "-."), "dynamics": ("tab:blue", "-"),
+              "tactile": ("tab:green", "--"), "direct": ("tab:purple", "-"), "oracle": ("tab:red", ":")}
+    labelled = set()
+    for tr in trajectories:
+        for s in strategies:
+            d = _trace(out_dir, s, tr)
+            if d is None:
+                continue
+            if tr == trajectories[0]:
+                ax.plot(d["p_d"][:, plane[0]], d["p_d"][:, plane[1]], "k-", lw=2.5, alpha=0.25,
+                        label="target" if "target" not in labelled else None)
+                labelled.add("target")
+            color, ls = styles.get(s, ("k", "-"))
+            ax.plot(d["p"][:, plane[0]], d["p"][:, plane[1]], color=color, ls=ls, lw=1,
+                    label=s if s not in labelled else None)
+            labelled.add(s)
+        if tr != trajectories[0]:
+            d = _trace(out_dir, strategies[0], tr)
+            if d is not None:
+                ax.plot(d["p_d"][:, plane[0]], d["p_d"][:, plane[1]], "k-", lw=2.5, alpha=0.25)
+    ax.set_xlabel("xyz"[plane[0]] + " [m]")
+    ax.set_ylabel("xyz"[plane[1]] + " [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.legend(fontsize=7)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    path = out_dir / fname
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_hinge(out_dir: Path, metrics: dict, fname: str = "hinge_angle.png") -> Path | None:
+    trials = [r for r in metrics["trials"] if r["trial"] == 0]
+    fig, ax = plt.subplots(figsize=(7, 3))
+    any_ = False
+    for r in trials:
+        d = _trace(out_dir, r["strategy"], r["trajectory"])
+        if d is not None and "hinge" in d:
+            ax.plot(d["t"], d["hinge"], lw=0.8, label=f"{r['strategy']} {r['trajectory']:g}")
+            any_ = True
+    if not any_:
+        plt.close(fig)
+        return None
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("hinge angle [rad]")
+    ax.legend(fontsize=6, ncol=3)
+    fig.tight_layout()
+    path = out_dir / fname
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_results(out_dir) -> list[Path]:
+    """All figures of a results folder; returns the files written."""
+    out_dir = Path(out_dir)
+    metrics = json.loads((out_dir / "metrics.json").read_text())
+    written = []
+    if metrics["task"] == "ball":
+        written += [plot_mass_estimates(out_dir, metrics, "dynamics", "fig07_09_mass_from_dynamics.png",
+                                        "Mass inferred from joint torques (paper Figs. 7, 9)"),
+                    plot_mass_estimates(out_dir, metrics, "tactile", "fig08_10_mass_from_tactile.png",
+                                        "Mass inferred from tactile sensors (paper Figs. 8, 10)"),
+                    plot_hand_paths(out_dir, metrics, "fig11_hand_paths.png",
+                                    "Following the eight (paper Fig. 11); mass 0.03 -> 0", plane=(1, 2))]
+    else:
+        written += [plot_mass_estimates(out_dir, metrics, "dynamics", "fig12_mass_dynamics.png",
+                                        "Mass inference while the dumbbell swings (paper Fig. 12), dynamics"),
+                    plot_mass_estimates(out_dir, metrics, "tactile", "fig12_mass_tactile.png",
+                                        "Mass inference while the dumbbell swings, tactile"),
+                    plot_hand_paths(out_dir, metrics, "fig13_hand_paths.png",
+                                    "Swinging the dumbbell (paper Fig. 13); mass 0 -> 0.06", plane=(0, 2)),
+                    plot_hinge(out_dir, metrics)]
+    return [p for p in written if p is not None]

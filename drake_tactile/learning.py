@@ -1,0 +1,132 @@
+"""Training the feed-forward maps from PID data (paper 6.5), cached on disk.
+
+Three kinds of maps, one LWPR per map (it keeps one independent sub-model per output):
+
+* torque maps x = (q, v, vdot) -> tau at the labelled masses m1, m2;
+* sensor maps x -> s at m1, m2;
+* the direct map (x, s) -> tau over the unlabelled contexts.
+
+Every second sample trains, the others test (paper's split); the held-out nMSE
+(MSE / variance of the target, per output) of each map is returned with the models.
+``norm_in`` / ``norm_out`` default to the training data's per-dimension range (LWPR's
+doc: normalise by the expected range). A trained model is saved as a portable LWPR file
+under ``.cache/models/`` keyed by the data files and the LWPR parameters, so a second run
+loads it in milliseconds.
+"""
+
+import dataclasses
+import hashlib
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from drake_tactile.config import LwprParams, dump_config
+from drake_tactile.data import Dataset, split_alternate
+from drake_tactile.linear_in_mass import LinearInMassModel
+from drake_tactile.lwpr import LWPR
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_MODEL_DIR = REPO_ROOT / ".cache" / "models"
+
+
+def nmse(y_true: np.ndarray, y_pred: np.ndarray) -> np.ndarray:
+    """Mean squared error / variance of the target, per output column."""
+    y_true, y_pred = np.atleast_2d(y_true.T).T, np.atleast_2d(y_pred.T).T
+    return np.mean((y_true - y_pred) ** 2, axis=0) / np.var(y_true, axis=0)
+
+
+def _range(a: np.ndarray) -> np.ndarray:
+    r = np.ptp(a, axis=0)
+    return np.where(r > 0, r, 1.0)
+
+
+def make_lwpr(params: LwprParams, X: np.ndarray, Y: np.ndarray) -> LWPR:
+    """An unfitted LWPR with ``params``; norms from the data's ranges unless given."""
+    kw = {f.name: getattr(params, f.name) for f in dataclasses.fields(params)}
+    norm_in = np.asarray(kw.pop("norm_in") or _range(X), dtype=float)
+    norm_out = np.asarray(kw.pop("norm_out") or _range(Y), dtype=float)
+    seed = kw.pop("seed")
+    return LWPR(norm_in=norm_in, norm_out=norm_out, random_state=seed, shuffle=True, **kw)
+
+
+@dataclass
+class TrainedMap:
+    model: LWPR
+    nmse_test: list[float]
+    n_receptive_fields: list[int]
+    train_seconds: float
+    cached: bool
+
+
+def _key(kind: str, paths, params: LwprParams, extra: str = "") -> str:
+    h = hashlib.sha256()
+    h.update(kind.encode())
+    for p in paths:
+        h.update(Path(p).name.encode())
+    h.update(dump_config(params).encode())
+    h.update(extra.encode())
+    return h.hexdigest()[:16]
+
+
+def train_map(kind: str, X: np.ndarray, Y: np.ndarray, params: LwprParams, key: str,
+              model_dir: Path = DEFAULT_MODEL_DIR, progress: bool = True) -> TrainedMap:
+    """Fits (or loads the cached) LWPR on the even samples of (X, Y), tests on the odd."""
+    return _train_map(kind, X[0::2], Y[0::2], X[1::2], Y[1::2], params, key, model_dir, progress)
+
+
+def _train_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, progress) -> TrainedMap:
+    path = Path(model_dir) / f"{kind}_{key}.lwpr.npz"
+    meta_path = path.with_suffix(".json")
+    t0 = time.perf_counter()
+    cached = path.is_file() and meta_path.is_file()
+    if cached:
+        model = LWPR.load(path)
+        meta = json.loads(meta_path.read_text())
+        train_seconds = meta["train_seconds"]
+    else:
+        if progress:
+            print(f"  training {kind}: {X_train.shape[0]} samples, {X_train.shape[1]} -> {Y_train.shape[1]} ...", file=sys.stderr, flush=True)
+        model = make_lwpr(params, X_train, Y_train)
+        model.fit(X_train, Y_train)
+        train_seconds = time.perf_counter() - t0
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        model.save(tmp)
+        tmp.replace(path)
+        meta_path.write_text(json.dumps({"kind": kind, "train_seconds": train_seconds, "params": dump_config(params)}))
+    y_hat = model.predict(X_test)
+    err = nmse(Y_test, np.asarray(y_hat).reshape(Y_test.shape)).tolist()
+    rfs = [int(n) for n in np.atleast_1d(model.n_receptive_fields_)]
+    if progress:
+        how = "loaded" if cached else f"trained in {train_seconds:.1f} s"
+        print(f"  {kind}: {how}; held-out nMSE {np.round(err, 6).tolist()}, RFs {rfs}", file=sys.stderr, flush=True)
+    return TrainedMap(model, err, rfs, train_seconds, cached)
+
+
+def train_linear_in_mass(kind: str, dataset: Dataset, target: str, params: LwprParams, m1: float, m2: float,
+                         noise_var: float = 0.0, model_dir: Path = DEFAULT_MODEL_DIR, progress: bool = True):
+    """Two maps x -> ``target`` ('tau' or 's') at the labelled masses m1, m2, combined into a
+    :class:`LinearInMassModel` (g, h = eq. 9, or s0, phi = eq. 14)."""
+    maps = []
+    for m in (m1, m2):
+        i = dataset.masses.index(m)
+        n_tr = len(dataset.trajectories)
+        paths = dataset.paths[i * n_tr:(i + 1) * n_tr]
+        X, Y = dataset.x(i), dataset.contexts[i][target]
+        maps.append(train_map(f"{kind}_m{m:g}", X, Y, params, _key(kind, paths, params), model_dir, progress))
+    model = LinearInMassModel(maps[0].model, maps[1].model, m1, m2, noise_var=noise_var)
+    return model, maps
+
+
+def train_direct(dataset: Dataset, params: LwprParams, model_dir: Path = DEFAULT_MODEL_DIR, progress: bool = True):
+    """The direct map (x, s) -> tau on all contexts of ``dataset``, unlabelled. The paper's
+    split is applied per context (even samples of every context train)."""
+    halves = [split_alternate({"X": dataset.xs(i), "Y": dataset.contexts[i]["tau"]}) for i in range(len(dataset.masses))]
+    X_train, Y_train = (np.vstack([h[0][k] for h in halves]) for k in ("X", "Y"))
+    X_test, Y_test = (np.vstack([h[1][k] for h in halves]) for k in ("X", "Y"))
+    key = _key("direct", dataset.paths, params)
+    return _train_map("direct", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress)

@@ -1,0 +1,238 @@
+"""Builds the test diagram of each named control strategy (paper secs. 3-5, 6.4).
+
+Every diagram has the same skeleton::
+
+    desired (TrajectorySource: q_d, v_d, a_d) --+--> feed-forward --> composite (ff + low-gain PD) --> plant
+    plant --> StepMeasurement (sample of the last step: x_meas, tau_meas)
+    plant --> TactileSensor (s)
+
+and the strategy decides the feed-forward:
+
+=============  ==================================================================
+pid_low_gain   none: the low-gain PD plus the training integral term (a "low-gain PID")
+fixed_mass     TorqueMap at x_d with the wrong, fixed mass (ControlConfig.fixed_mass)
+dynamics       TorqueMap at x_d with m_hat; m_hat from a KalmanMassEstimator fed the
+               applied torque and a second TorqueMap at the measured x (eqs. 9-11)
+tactile        TorqueMap at x_d with m_hat; m_hat from a KalmanMassEstimator fed the
+               sensor values and a SensorMap at the measured x (eqs. 14, 10-11)
+direct         DirectMap (x_d, s) -> tau, no inference (sec. 5)
+oracle         OracleFeedforward: Drake's inverse dynamics with the true object
+=============  ==================================================================
+
+The Kalman filter's observation of step k (applied torque tau_k, or the sensor reading
+at its end) is paired with the measured sample x_k of that step (StepMeasurement); its
+estimate feeds the feed-forward from the next step on.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from drake_tactile.config import ControlConfig, PidConfig, SceneConfig
+from drake_tactile.linear_in_mass import LinearInMassModel
+from drake_tactile.pid import hold_torque
+from drake_tactile.scene import Scene, build_scene, set_object_mass, settle
+from drake_tactile.systems.composite import add_composite_controller
+from drake_tactile.systems.direct_map import DirectMap
+from drake_tactile.systems.kalman import KalmanMassEstimator
+from drake_tactile.systems.oracle import OracleFeedforward
+from drake_tactile.systems.sensor_map import SensorMap
+from drake_tactile.systems.step_measurement import StepMeasurement
+from drake_tactile.systems.tactile import TactileSensor
+from drake_tactile.systems.torque_map import TorqueMap
+from drake_tactile.trajectories import JointTrajectory
+
+STRATEGIES = ("pid_low_gain", "fixed_mass", "dynamics", "tactile", "direct", "oracle")
+ESTIMATING = ("dynamics", "tactile")
+
+
+def check_strategy(name: str) -> str:
+    if name not in STRATEGIES:
+        raise ValueError(f"unknown strategy {name!r}; valid strategies: {', '.join(STRATEGIES)}")
+    return name
+
+
+@dataclass
+class Models:
+    """The learned maps a strategy may need (None where not trained)."""
+
+    torque: LinearInMassModel | None = None
+    """tau(x) at m1, m2 -> g, h (dynamics, tactile, fixed_mass)."""
+    sensor: LinearInMassModel | None = None
+    """s(x) at m1, m2 -> s0, phi (tactile)."""
+    direct: object | None = None
+    """LWPR (x, s) -> tau (direct)."""
+
+
+def needs(strategy: str) -> tuple[str, ...]:
+    """Which of :class:`Models`' fields ``strategy`` needs."""
+    return {
+        "pid_low_gain": (),
+        "fixed_mass": ("torque",),
+        "dynamics": ("torque",),
+        "tactile": ("torque", "sensor"),
+        "direct": ("direct",),
+        "oracle": (),
+    }[check_strategy(strategy)]
+
+
+@dataclass
+class TestRig:
+    """A built test diagram with the handles a trial needs."""
+
+    strategy: str
+    diagram: object
+    simulator: Simulator
+    scene: Scene
+    jt: JointTrajectory
+    loggers: dict
+    """VectorLogSinks: ``state`` (plant), ``tau`` (applied), ``x_desired``, ``s``,
+    and ``mass_hat``/``mass_var`` for the estimating strategies."""
+    composite: object
+    measurement: StepMeasurement
+    kalman: KalmanMassEstimator | None = None
+    extras: dict = field(default_factory=dict)
+
+
+def mass_trajectory(masses: np.ndarray, time_step: float) -> PiecewisePolynomial:
+    """The per-step true masses as a zero-order-hold trajectory (for the oracle)."""
+    masses = np.asarray(masses, dtype=float)
+    t = np.arange(masses.size + 1) * time_step
+    return PiecewisePolynomial.ZeroOrderHold(t, np.append(masses, masses[-1])[None, :])
+
+
+def build_test_rig(
+    strategy: str,
+    scene_config: SceneConfig,
+    jt: JointTrajectory,
+    models: Models,
+    control: ControlConfig,
+    pid: PidConfig,
+    *,
+    true_masses: np.ndarray | None = None,
+    seed: int = 0,
+) -> TestRig:
+    """The closed-loop test diagram of ``strategy`` on trajectory ``jt`` (module docstring).
+
+    ``true_masses`` (per step) drives the oracle's knowledge of the object; the plant's own
+    mass is set between steps by :func:`drake_tactile.simulation.run_trial`.
+    ``seed`` seeds the torque and sensor measurement noise (``control`` gives their std).
+    """
+    check_strategy(strategy)
+    missing = [m for m in needs(strategy) if getattr(models, m) is None]
+    if missing:
+        raise ValueError(f"strategy {strategy!r} needs trained models: {', '.join(missing)}")
+    dt = scene_config.time_step
+    n_steps = jt.n_steps
+    builder = DiagramBuilder()
+    scene = build_scene(builder, scene_config)
+    plant = scene.plant
+    n = len(scene.arm_joints)
+
+    desired = builder.AddNamedSystem("desired", TrajectorySource(jt.traj, output_derivative_order=2))
+    desired_qv = builder.AddNamedSystem("desired_state", TrajectorySource(jt.traj, output_derivative_order=1))
+    fraction = control.feedback_fraction_for(scene_config.task)
+    kp, kd = fraction * np.asarray(pid.kp), fraction * np.asarray(pid.kd)
+    ki = fraction * np.asarray(pid.ki) if strategy == "pid_low_gain" else None
+    composite = add_composite_controller(builder, kp=kp, kd=kd, ki=ki, name="feedback", n=n)
+    builder.Connect(plant.get_state_output_port(scene.arm), composite.estimated_state)
+    builder.Connect(desired_qv.get_output_port(), composite.desired_state)
+    builder.Connect(composite.output, plant.get_actuation_input_port(scene.arm))
+
+    meas = builder.AddNamedSystem(
+        "step_measurement",
+        StepMeasurement(n_joints=n, time_step=dt, tau_noise_std=control.tau_noise_std, seed=seed, n_steps_max=n_steps + 10),
+    )
+    builder.Connect(plant.get_state_output_port(scene.arm), meas.GetInputPort("state"))
+    builder.Connect(composite.output, meas.GetInputPort("tau"))
+    tactile = builder.AddNamedSystem(
+        "tactile",
+        TactileSensor(scene.pad_rest, scene.pad_state_indices(), noise_std=control.sensor_noise_std,
+                      seed=seed + 7919, time_step=dt, noise_steps=n_steps + 10),
+    )
+    builder.Connect(plant.get_state_output_port(scene.gripper), tactile.get_input_port())
+
+    kalman = None
+    loggers = {}
+    if strategy == "pid_low_gain":
+        ff = builder.AddNamedSystem("no_feedforward", ConstantVectorSource(np.zeros(n)))
+        builder.Connect(ff.get_output_port(), composite.feedforward)
+    elif strategy == "fixed_mass":
+        tmap = builder.AddNamedSystem("torque_map", TorqueMap(models.torque))
+        m_fixed = builder.AddNamedSystem("fixed_mass", ConstantVectorSource([control.fixed_mass]))
+        builder.Connect(desired.get_output_port(), tmap.x_port)
+        builder.Connect(m_fixed.get_output_port(), tmap.mass_port)
+        builder.Connect(tmap.tau_port, composite.feedforward)
+    elif strategy in ESTIMATING:
+        tmap = builder.AddNamedSystem("torque_map", TorqueMap(models.torque))
+        builder.Connect(desired.get_output_port(), tmap.x_port)
+        builder.Connect(tmap.tau_port, composite.feedforward)
+        if strategy == "dynamics":
+            obs_map = builder.AddNamedSystem("torque_map_measured", TorqueMap(models.torque))
+            observation = meas.GetOutputPort("tau")
+        else:
+            obs_map = builder.AddNamedSystem("sensor_map_measured", SensorMap(models.sensor))
+            observation = tactile.get_output_port()
+        builder.Connect(meas.GetOutputPort("x"), obs_map.x_port)
+        k = control.kalman
+        kalman = builder.AddNamedSystem(
+            "kalman", KalmanMassEstimator(obs_map.g_port.size(), time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega)
+        )
+        builder.Connect(observation, kalman.GetInputPort("observation"))
+        for name, port in (("g", obs_map.g_port), ("h", obs_map.h_port), ("variance", obs_map.variance_port)):
+            builder.Connect(port, kalman.GetInputPort(name))
+        builder.Connect(kalman.GetOutputPort("mass"), tmap.mass_port)
+        builder.Connect(kalman.GetOutputPort("mass"), obs_map.mass_port)
+        loggers["mass_hat"] = LogVectorOutput(kalman.GetOutputPort("mass"), builder, dt)
+        loggers["mass_var"] = LogVectorOutput(kalman.GetOutputPort("mass_variance"), builder, dt)
+    elif strategy == "direct":
+        dmap = builder.AddNamedSystem("direct_map", DirectMap(models.direct, n_x=3 * n, n_s=len(scene.pad_joints)))
+        builder.Connect(desired.get_output_port(), dmap.x_port)
+        builder.Connect(tactile.get_output_port(), dmap.s_port)
+        builder.Connect(dmap.tau_port, composite.feedforward)
+    elif strategy == "oracle":
+        oracle = builder.AddNamedSystem("oracle", OracleFeedforward(scene_config))
+        masses = np.full(n_steps, scene_config.initial_mass) if true_masses is None else true_masses
+        mass_src = builder.AddNamedSystem("true_mass", TrajectorySource(mass_trajectory(masses, dt)))
+        builder.Connect(desired.get_output_port(), oracle.GetInputPort("x_desired"))
+        builder.Connect(plant.get_state_output_port(), oracle.GetInputPort("plant_state"))
+        builder.Connect(mass_src.get_output_port(), oracle.GetInputPort("mass"))
+        builder.Connect(oracle.GetOutputPort("tau"), composite.feedforward)
+
+    loggers["state"] = LogVectorOutput(plant.get_state_output_port(), builder, dt)
+    loggers["tau"] = LogVectorOutput(composite.output, builder, dt)
+    loggers["x_desired"] = LogVectorOutput(desired.get_output_port(), builder, dt)
+    loggers["s"] = LogVectorOutput(tactile.get_output_port(), builder, dt)
+    for name, logger in loggers.items():
+        logger.set_name(f"log_{name}")
+    diagram = builder.Build()
+    diagram.set_name(f"{scene_config.task}_{strategy}")
+    return TestRig(strategy, diagram, Simulator(diagram), scene, jt, loggers, composite, meas, kalman)
+
+
+def initialize_rig(rig: TestRig, mass: float, control: ControlConfig) -> None:
+    """Resets ``rig`` to the start of a trial: the object at ``mass`` settled in the hand,
+    the arm at rest at the trajectory's start pose, the step measurement latched there,
+    the Kalman prior from ``control.kalman``, a low-gain PID's integral holding the arm."""
+    sim, scene = rig.simulator, rig.scene
+    context = sim.get_mutable_context()
+    rig.diagram.SetDefaultContext(context)
+    context.SetTime(0.0)
+    plant_context = scene.plant.GetMyMutableContextFromRoot(context)
+    set_object_mass(scene, plant_context, mass)
+    q0 = rig.jt.q0()
+    settle(scene, plant_context, q0)
+    tau_hold = hold_torque(scene, plant_context)
+    if rig.strategy == "pid_low_gain":
+        ki = rig.composite.pid.get_Ki_vector()
+        rig.composite.set_integral(context, tau_hold / ki)
+    rig.measurement.initialize(rig.measurement.GetMyMutableContextFromRoot(context), q0, np.zeros(len(q0)), tau_hold)
+    if rig.kalman is not None:
+        rig.kalman.set_initial(rig.kalman.GetMyMutableContextFromRoot(context), control.kalman.m0, control.kalman.Q0)
+    for logger in rig.loggers.values():
+        logger.FindMutableLog(context).Clear()
+    sim.Initialize()

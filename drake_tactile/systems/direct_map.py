@@ -1,0 +1,55 @@
+"""Direct map (paper sec. 5): tau_ff = mu(theta, theta_dot, theta_ddot, s) by one LWPR.
+
+No context is inferred: the tactile values s carry the object's effect on the hand (its
+mass, its mass distribution, a swinging dumbbell's pull), so the map is trained on data
+from many unlabelled mass contexts and used with the *desired* state and acceleration and
+the *measured* sensor values.
+
+Ports: inputs ``x`` (3n: q_d, v_d, a_d) and ``s`` (the sensor values, 5); outputs ``tau``
+(n) and ``conf`` (n, the regressor's confidence bound, same units).
+"""
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+
+class DirectMap(LeafSystem):
+    """``regressor`` maps the concatenated [x, s] to tau; it must offer
+    ``predict_one(z) -> (y, conf)`` (the project's LWPR) or ``predict(Z, return_conf=True)``."""
+
+    def __init__(self, regressor, n_x: int = 9, n_s: int = 5):
+        super().__init__()
+        self._reg = regressor
+        self._n_x, self._n_s = int(n_x), int(n_s)
+        self._predict_one = getattr(regressor, "predict_one", None)
+        y, _ = self._predict(np.zeros(self._n_x + self._n_s))
+        n_out = y.size
+        self._x_port = self.DeclareVectorInputPort("x", self._n_x)
+        self._s_port = self.DeclareVectorInputPort("s", self._n_s)
+        # One prediction per new (x, s), shared by both outputs.
+        self._prediction = self.DeclareCacheEntry(
+            "tau, conf at (x, s)",
+            ValueProducer(allocate=AbstractValue.Make((np.zeros(n_out), np.zeros(n_out))).Clone, calc=self._calc_prediction),
+            {self._x_port.ticket(), self._s_port.ticket()},
+        )
+        prereq = {self._prediction.ticket()}
+        self.x_port, self.s_port = self._x_port, self._s_port
+        self.tau_port = self.DeclareVectorOutputPort("tau", BasicVector(n_out), self._calc_tau, prerequisites_of_calc=prereq)
+        self.conf_port = self.DeclareVectorOutputPort("conf", BasicVector(n_out), self._calc_conf, prerequisites_of_calc=prereq)
+
+    def _predict(self, z):
+        if self._predict_one is not None:
+            y, c = self._predict_one(z)
+        else:
+            y, c = self._reg.predict(z[None, :], return_conf=True)
+        return np.asarray(y, dtype=float).ravel(), np.asarray(c, dtype=float).ravel()
+
+    def _calc_prediction(self, context, value):
+        value.set_value(self._predict(np.concatenate([self._x_port.Eval(context), self._s_port.Eval(context)])))
+
+    def _calc_tau(self, context, output):
+        output.SetFromVector(self._prediction.Eval(context)[0])
+
+    def _calc_conf(self, context, output):
+        output.SetFromVector(self._prediction.Eval(context)[1])

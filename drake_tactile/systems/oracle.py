@@ -1,0 +1,84 @@
+"""Oracle feed-forward: Drake's exact inverse dynamics of the plant with the true object.
+
+An upper bound the paper lacks. On a private copy of the scene's plant, with the arm at the
+*desired* (q, v) and everything else (pads, object mount, a dumbbell's hinge) at its
+*measured* state and the object at its *true* mass, it returns the arm torques that give
+the desired arm acceleration when pads and object move rigidly with the hand
+(their relative accelerations 0). Because pads and object are descendants of the arm
+joints, the pad-object contact forces are internal to that subtree and drop out of the arm
+rows, so no contact model is needed.
+
+For the dumbbell the passive hinge's acceleration is not prescribed but solved: the
+hinge row of the inverse dynamics is affine in it and must equal the hinge's own
+(damping) torque, so two inverse-dynamics calls give it exactly.
+
+tau = ID(q, v, vdot) - tau_gravity_and_force_elements + D v  (arm rows), where
+``CalcInverseDynamics`` excludes gravity/force elements and joint damping (added here).
+
+Ports: inputs ``x_desired`` (9: q_d, v_d, a_d of the 3 arm joints), ``plant_state`` (the
+plant's full state [q; v]), ``mass`` (1, the true object mass); output ``tau`` (3).
+"""
+
+import numpy as np
+from pydrake.multibody.tree import MultibodyForces
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+
+from drake_tactile.config import SceneConfig
+from drake_tactile.scene import build_scene, set_object_mass
+
+
+class OracleFeedforward(LeafSystem):
+    def __init__(self, scene_config: SceneConfig):
+        super().__init__()
+        self._scene = build_scene(DiagramBuilder(), scene_config)
+        plant = self._plant = self._scene.plant
+        self._ctx = plant.CreateDefaultContext()
+        self._forces = MultibodyForces(plant)
+        nq, nv = plant.num_positions(), plant.num_velocities()
+        self._arm_q = np.array([j.position_start() for j in self._scene.arm_joints])
+        self._arm_v = np.array([j.velocity_start() for j in self._scene.arm_joints])
+        self._arm_damping = np.array([j.default_damping() for j in self._scene.arm_joints])
+        hinge = self._scene.hinge
+        self._hinge_v = None if hinge is None else hinge.velocity_start()
+        self._hinge_damping = 0.0 if hinge is None else hinge.default_damping()
+        self._nq = nq
+        self._x_port = self.DeclareVectorInputPort("x_desired", 9)
+        self._state_port = self.DeclareVectorInputPort("plant_state", nq + nv)
+        self._mass_port = self.DeclareVectorInputPort("mass", 1)
+        self._last_mass = None
+        self._tau_port = self.DeclareVectorOutputPort(
+            "tau",
+            BasicVector(3),
+            self._calc_tau,
+            prerequisites_of_calc={self._x_port.ticket(), self._state_port.ticket(), self._mass_port.ticket()},
+        )
+
+    def _calc_tau(self, context, output):
+        output.SetFromVector(
+            self.torque(self._x_port.Eval(context), self._state_port.Eval(context), float(self._mass_port.Eval(context)[0]))
+        )
+
+    def torque(self, x_desired, plant_state, mass: float) -> np.ndarray:
+        """The oracle torque (module docstring) without going through ports."""
+        plant, ctx = self._plant, self._ctx
+        xd = np.asarray(x_desired, dtype=float)
+        x = np.array(plant_state, dtype=float)
+        if mass != self._last_mass:
+            set_object_mass(self._scene, ctx, mass)
+            self._last_mass = mass
+        x[self._arm_q] = xd[0:3]
+        x[self._nq + self._arm_v] = xd[3:6]
+        plant.SetPositionsAndVelocities(ctx, x)
+        vdot = np.zeros(plant.num_velocities())
+        vdot[self._arm_v] = xd[6:9]
+        plant.CalcForceElementsContribution(ctx, self._forces)  # gravity + force elements
+        tau = plant.CalcInverseDynamics(ctx, vdot, self._forces)
+        if self._hinge_v is not None:
+            i = self._hinge_v
+            target = -self._hinge_damping * x[self._nq + i]
+            vdot[i] = 1.0
+            tau_1 = plant.CalcInverseDynamics(ctx, vdot, self._forces)
+            slope = tau_1[i] - tau[i]
+            a_h = (target - tau[i]) / slope
+            tau = tau + a_h * (tau_1 - tau)
+        return tau[self._arm_v] + self._arm_damping * xd[3:6]
