@@ -1,0 +1,64 @@
+#!/usr/bin/env python
+"""Record (or find cached) PID training data: one .npz per (mass context, trajectory).
+
+    python experiments/collect_data.py --task ball --masses 0.005,0.03
+    python experiments/collect_data.py --task ball --masses 0.005:0.06:0.005
+    python experiments/collect_data.py --task dumbbell --masses 0.005,0.06 --trajectories low,high
+
+Prints the files (stdout); progress on stderr. See drake_tactile/data.py.
+"""
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from drake_tactile.config import TASKS, DataConfig, PidConfig, TrajectoryConfig, load_config  # noqa: E402
+from drake_tactile.data import DEFAULT_CACHE_DIR, CollectionConfigs, collect  # noqa: E402
+from drake_tactile.trajectories import WorkspaceError  # noqa: E402
+
+
+def parse_masses(text: str) -> list[float]:
+    """'a,b,c' or 'start:stop:step' (inclusive)."""
+    if ":" in text:
+        start, stop, step = (float(x) for x in text.split(":"))
+        n = int(round((stop - start) / step)) + 1
+        return [round(start + i * step, 9) for i in range(n)]
+    return [float(x) for x in text.split(",") if x.strip()]
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", required=True, help=f"one of: {', '.join(TASKS)}")
+    p.add_argument("--masses", required=True, help="comma list or start:stop:step")
+    p.add_argument("--trajectories", default=None,
+                   help="comma list (ball: size scales or small/medium/big; dumbbell: heights or low/middle/high); "
+                        "default: the two training trajectories")
+    p.add_argument("--out", default=str(DEFAULT_CACHE_DIR), help="data/cache directory (default %(default)s)")
+    p.add_argument("--workers", type=int, default=DataConfig.workers)
+    p.add_argument("--trajectory-config", help="YAML for TrajectoryConfig")
+    p.add_argument("--pid-config", help="YAML for PidConfig")
+    args = p.parse_args(argv)
+    try:
+        masses = parse_masses(args.masses)
+        configs = CollectionConfigs(
+            trajectory=load_config(args.trajectory_config, TrajectoryConfig) if args.trajectory_config else TrajectoryConfig(),
+            pid=load_config(args.pid_config, PidConfig) if args.pid_config else PidConfig(),
+            data=DataConfig(workers=args.workers),
+        )
+        trajectories = args.trajectories.split(",") if args.trajectories else None
+        t0 = time.perf_counter()
+        paths = collect(args.task, masses, trajectories, configs, cache_dir=args.out)
+    except (ValueError, WorkspaceError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    for path in paths:
+        print(path)
+    print(f"{len(paths)} files in {time.perf_counter() - t0:.2f} s", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

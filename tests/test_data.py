@@ -1,0 +1,87 @@
+"""Data collection: file round trip, measured acceleration, s linear in mass, cache, errors."""
+
+import time
+
+import numpy as np
+import pytest
+
+from drake_tactile.config import DataConfig
+from drake_tactile.data import ARRAYS, CollectionConfigs, collect, load_dataset, load_trial, split_alternate
+
+SHORT = CollectionConfigs(data=DataConfig(max_steps=400, workers=1))
+
+
+@pytest.fixture(scope="module")
+def short_ball(tmp_path_factory):
+    cache = tmp_path_factory.mktemp("data")
+    t0 = time.perf_counter()
+    paths = collect("ball", [0.005, 0.015, 0.03], [1.0], SHORT, cache_dir=cache, progress=False)
+    return cache, paths, time.perf_counter() - t0
+
+
+def test_round_trip_and_format(short_ball):
+    _, paths, _ = short_ball
+    arrays, meta = load_trial(paths[0])
+    assert set(arrays) == set(ARRAYS)
+    n = 400
+    assert arrays["q"].shape == (n, 3) and arrays["s"].shape == (n, 5) and arrays["t"].shape == (n,)
+    assert np.allclose(arrays["t"], np.arange(n) * 1e-3) and np.all(arrays["mass"] == 0.005)
+    for key in ("config", "drake_version", "seed", "git_commit", "tracking"):
+        assert key in meta
+    assert meta["drake_version"].startswith("1.51")
+
+
+def test_measured_acceleration_matches_velocity_record(short_ball):
+    arrays, _ = load_trial(short_ball[1][2])
+    assert np.allclose(np.diff(arrays["v"], axis=0) / 1e-3, arrays["vdot"][:-1], atol=1e-9)
+    assert np.abs(arrays["vdot"]).max() > 0.1  # the arm accelerates
+
+
+def test_sensors_linear_in_mass(short_ball):
+    _, paths, _ = short_ball
+    recs = [load_trial(p)[0] for p in paths]
+    m = np.array([r["mass"][0] for r in recs])
+    S = np.stack([r["s"] for r in recs])  # (masses, N, 5)
+    k = slice(100, 400)
+    A = np.stack([np.ones_like(m), m], axis=1)
+    r2 = []
+    for t in range(k.start, k.stop, 7):
+        for ch in range(5):
+            y = S[:, t, ch]
+            coef, *_ = np.linalg.lstsq(A, y, rcond=None)
+            ss = np.sum((y - y.mean()) ** 2)
+            r2.append(1 - np.sum((y - A @ coef) ** 2) / ss if ss > 1e-18 else 1.0)
+    assert min(r2) >= 0.999
+
+
+def test_cache_hit_and_split(short_ball):
+    cache, paths, cold = short_ball
+    t0 = time.perf_counter()
+    again = collect("ball", [0.005, 0.015, 0.03], [1.0], SHORT, cache_dir=cache, progress=False)
+    assert again == paths and time.perf_counter() - t0 < 0.5
+    ds = load_dataset("ball", [0.005], [1.0], SHORT, cache_dir=cache, progress=False)
+    train, test = split_alternate(ds.contexts[0])
+    assert len(train["t"]) == 200 and len(test["t"]) == 200 and train["t"][0] == 0 and test["t"][0] == 1e-3
+    assert ds.x(0).shape == (400, 9) and ds.xs(0).shape == (400, 14)
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="mass"):
+        collect("ball", [-0.01], [1.0], SHORT)
+    with pytest.raises(ValueError, match="ball, dumbbell"):
+        collect("cube", [0.01])
+    with pytest.raises(ValueError, match="small"):
+        collect("ball", [0.01], ["huge"])
+
+
+def test_dumbbell_short(tmp_path):
+    cfg = CollectionConfigs(data=DataConfig(max_steps=300, workers=1))
+    (path,) = collect("dumbbell", [0.06], [0.65], cfg, cache_dir=tmp_path, progress=False)
+    arrays, meta = load_trial(path)
+    assert arrays["q"].shape == (300, 3) and meta["task"] == "dumbbell"
+
+
+@pytest.mark.slow
+def test_full_ball_context_has_10000_points(tmp_path):
+    ds = load_dataset("ball", [0.005], None, CollectionConfigs(), cache_dir=tmp_path, progress=False)
+    assert ds.contexts[0]["q"].shape == (10000, 3)
