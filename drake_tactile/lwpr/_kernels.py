@@ -3,8 +3,10 @@
 All receptive-field (RF) state lives in a handful of packed arrays, indexed by
 ``[output m, rf k, field, ...]`` (see ``model.py`` for the allocation):
 
-* ``V``  float64 (M, K, NV, N): per-RF vectors of length N (centre, diagonal
-  metric, PLS per-projection statistics, ...).
+* ``A``  float64 (M, 2, N, K): centre and diagonal of D, RF index last, so the
+  activation scan over all RFs is a SIMD loop over contiguous memory.
+* ``V``  float64 (M, K, NV, N): per-RF vectors of length N (diagonal M, alpha,
+  PLS per-projection statistics, ...).
 * ``Q``  float64 (M, K, NQ, N, N): per-RF matrices indexed [projection r, input i]
   (U, P, SXresYres, SSXres).
 * ``G``  float64 (M, K, NG, N, N) for a full distance metric (M, D, alpha, b, h);
@@ -24,24 +26,26 @@ from numba import njit
 
 # ---- field indices (compile-time constants for numba) ----------------------
 # V fields
-C = 0        # centre
-DD = 1       # diagonal of D (kept in sync for the full metric too)
-MD = 2       # diagonal of M (diag_only)
-ALD = 3      # alpha (diag_only)
-BD = 4       # log alpha (diag_only, meta)
-HD = 5       # IDBD memory trace (diag_only, meta)
-MEANX = 6
-VARX = 7
-BETA = 8
-SSY = 9      # SSYres
-SSS2 = 10
-SUMW = 11
-SUMECV2 = 12
-NDATA = 13
-LAM = 14
-HH = 15      # H_r  (metric memory trace)
-RR = 16      # r_r
-NV = 17
+MD = 0       # diagonal of M (diag_only)
+ALD = 1      # alpha (diag_only)
+BD = 2       # log alpha (diag_only, meta)
+HD = 3       # IDBD memory trace (diag_only, meta)
+MEANX = 4
+VARX = 5
+BETA = 6
+SSY = 7      # SSYres
+SSS2 = 8
+SUMW = 9
+SUMECV2 = 10
+NDATA = 11
+LAM = 12
+HH = 13      # H_r  (metric memory trace)
+RR = 14      # r_r
+NV = 15
+# A fields (centre and diagonal metric, contiguous per RF for the activation scan)
+AC = 0       # centre
+ADD = 1      # diagonal of D (kept in sync for the full metric too)
+NA = 2
 # Q fields
 QU = 0
 QP = 1
@@ -86,11 +90,12 @@ NFLG = 4
 
 
 @njit(cache=True)
-def _init_rf(V, Q, G, S, I, m, k, tmpl, xn, y, prm, flg, initV, initG):
+def _init_rf(V, A, Q, G, S, I, m, k, tmpl, xn, y, prm, flg, initV, initG):
     """Spec 4.4: create RF k of output m centred at xn (template RF ``tmpl`` or -1)."""
     N = xn.shape[0]
     full = flg[F_DIAG] == 0
     V[m, k, :, :] = 0.0
+    A[m, :, :, k] = 0.0
     Q[m, k, :, :, :] = 0.0
     if full:
         G[m, k, :, :, :] = 0.0
@@ -98,7 +103,7 @@ def _init_rf(V, Q, G, S, I, m, k, tmpl, xn, y, prm, flg, initV, initG):
     if tmpl >= 0:
         R = I[m, tmpl, NREG]
         for i in range(N):
-            V[m, k, DD, i] = V[m, tmpl, DD, i]
+            A[m, ADD, i, k] = A[m, ADD, i, tmpl]
             V[m, k, MD, i] = V[m, tmpl, MD, i]
             V[m, k, ALD, i] = V[m, tmpl, ALD, i]
         if full:
@@ -110,7 +115,7 @@ def _init_rf(V, Q, G, S, I, m, k, tmpl, xn, y, prm, flg, initV, initG):
     else:
         R = 2 if N > 1 else 1
         for i in range(N):
-            V[m, k, DD, i] = initV[0, i]
+            A[m, ADD, i, k] = initV[0, i]
             V[m, k, MD, i] = initV[1, i]
             V[m, k, ALD, i] = initV[2, i]
         if full:
@@ -120,7 +125,7 @@ def _init_rf(V, Q, G, S, I, m, k, tmpl, xn, y, prm, flg, initV, initG):
                         G[m, k, f, a, b] = initG[f, a, b]
         S[m, k, BETA0] = y
     for i in range(N):
-        V[m, k, C, i] = xn[i]
+        A[m, AC, i, k] = xn[i]
         V[m, k, BD, i] = math.log(V[m, k, ALD, i] + 1e-10)
     if full:
         for a in range(N):
@@ -138,8 +143,9 @@ def _init_rf(V, Q, G, S, I, m, k, tmpl, xn, y, prm, flg, initV, initG):
 
 
 @njit(cache=True)
-def _copy_rf(V, Q, G, S, I, m, dst, src):
+def _copy_rf(V, A, Q, G, S, I, m, dst, src):
     V[m, dst] = V[m, src]
+    A[m, :, :, dst] = A[m, :, :, src]
     Q[m, dst] = Q[m, src]
     G[m, dst] = G[m, src]
     S[m, dst] = S[m, src]
@@ -147,7 +153,7 @@ def _copy_rf(V, Q, G, S, I, m, dst, src):
 
 
 @njit(cache=True)
-def _update_metric(V, G, S, I, m, k, xn, w, dwdq, ddwdqdq, ecvR, e, s, prm, flg,
+def _update_metric(V, A, G, S, I, m, k, xn, w, dwdq, ddwdqdq, ecvR, e, s, prm, flg,
                    Ps, Pse, A1, A2, A3, A4):
     """Spec 4.2c: gradient step on M (leave-one-out cost + penalty), optional IDBD."""
     N = xn.shape[0]
@@ -206,14 +212,14 @@ def _update_metric(V, G, S, I, m, k, xn, w, dwdq, ddwdqdq, ecvR, e, s, prm, flg,
             if a > maxM:
                 maxM = a
         for i in range(N):
-            dx = xn[i] - v[C, i]
+            dx = xn[i] - A[m, AC, i, k]
             aux = 2.0 * v[MD, i]
             dqdM = dx * dx * aux
             dwdM = dqdM * dwdq
-            dJdM = wW * (pen2 * v[DD, i] * aux) + dwdM * dJ1dw
+            dJdM = wW * (pen2 * A[m, ADD, i, k] * aux) + dwdM * dJ1dw
             if meta:
                 ddwdMdM = ddwdqdq * dqdM * dqdM + 2.0 * dwdq * dx * dx
-                ddJ2dMdM = pen2 * (2.0 * v[DD, i] + aux * aux)
+                ddJ2dMdM = pen2 * (2.0 * A[m, ADD, i, k] + aux * aux)
                 ddJdMdM = wW * ddJ2dMdM + ddwdMdM * dJ1dw + dwdM * dwdM * ddJ1dwdw
                 st = metarate * tm * dJdM * v[HD, i]
                 if st > 0.1:
@@ -238,7 +244,7 @@ def _update_metric(V, G, S, I, m, k, xn, w, dwdq, ddwdqdq, ecvR, e, s, prm, flg,
             else:
                 v[MD, i] -= delta
         for i in range(N):
-            v[DD, i] = v[MD, i] * v[MD, i]
+            A[m, ADD, i, k] = v[MD, i] * v[MD, i]
     else:
         Mk = G[m, k, GM]
         Dk = G[m, k, GD]
@@ -259,13 +265,13 @@ def _update_metric(V, G, S, I, m, k, xn, w, dwdq, ddwdqdq, ecvR, e, s, prm, flg,
                 sa1 = 0.0
                 for i in range(n, N):
                     Mni = Mk[n, i]
-                    dq += (xn[i] - v[C, i]) * Mni
+                    dq += (xn[i] - A[m, AC, i, k]) * Mni
                     sa += Dk[i, mm] * Mni
                     if i == mm:
                         sa1 += 2.0 * Mni * Mni
                     else:
                         sa1 += Mni * Mni
-                dxm = xn[mm] - v[C, mm]
+                dxm = xn[mm] - A[m, AC, mm, k]
                 dq *= 2.0 * dxm
                 A1[n, mm] = dq * dwdq
                 A2[n, mm] = wW * (2.0 * pen2 * sa) + A1[n, mm] * dJ1dw
@@ -308,7 +314,7 @@ def _update_metric(V, G, S, I, m, k, xn, w, dwdq, ddwdqdq, ecvR, e, s, prm, flg,
                     t += Mk[c, a] * Mk[c, b]
                 Dk[a, b] = t
                 Dk[b, a] = t
-            v[DD, a] = Dk[a, a]
+            A[m, ADD, a, k] = Dk[a, a]
     # memory traces (after the step)
     omh = 1.0 - h
     for j in range(R):
@@ -318,7 +324,7 @@ def _update_metric(V, G, S, I, m, k, xn, w, dwdq, ddwdqdq, ecvR, e, s, prm, flg,
 
 
 @njit(cache=True)
-def _update_rf(V, Q, G, S, I, m, k, xn, y, w, dwdq, ddwdqdq, prm, flg,
+def _update_rf(V, A, Q, G, S, I, m, k, xn, y, w, dwdq, ddwdqdq, prm, flg,
                xz, xres, s, ecv, ytar, tmp, Ps, Pse, A1, A2, A3, A4):
     """Spec 4.2a, b, d, e for one RF (and 4.2c via _update_metric)."""
     N = xn.shape[0]
@@ -415,7 +421,7 @@ def _update_rf(V, Q, G, S, I, m, k, xn, y, w, dwdq, ddwdqdq, prm, flg,
         I[m, k, TRUST] = 1
     # c. distance metric
     if flg[F_UPDD] != 0:
-        _update_metric(V, G, S, I, m, k, xn, w, dwdq, ddwdqdq, ecvR, e, s, prm, flg,
+        _update_metric(V, A, G, S, I, m, k, xn, w, dwdq, ddwdqdq, ecvR, e, s, prm, flg,
                        Ps, Pse, A1, A2, A3, A4)
     # d. add a projection
     if R < N:
@@ -451,29 +457,35 @@ def _update_rf(V, Q, G, S, I, m, k, xn, y, w, dwdq, ddwdqdq, prm, flg,
 
 
 @njit(cache=True)
-def _activation_q(V, G, m, k, xn, diag, qmax):
-    """q = (xn-c)' D (xn-c); stops early (returning a value > qmax) once q > qmax."""
+def _all_q(A, G, m, nk, xn, diag, qbuf):
+    """qbuf[k] = (xn-c_k)' D_k (xn-c_k) for all RFs k < nk of output m.
+
+    Diagonal metric: a loop over RFs innermost (contiguous, vectorised by LLVM
+    without reassociation, so each q is summed over i in order 0..N-1)."""
     N = xn.shape[0]
-    q = 0.0
     if diag:
+        for k in range(nk):
+            qbuf[k] = 0.0
         for i in range(N):
-            d = xn[i] - V[m, k, C, i]
-            q += d * d * V[m, k, DD, i]
-            if q > qmax:
-                return q
+            x = xn[i]
+            c = A[m, AC, i]
+            d2 = A[m, ADD, i]
+            for k in range(nk):
+                d = x - c[k]
+                qbuf[k] += d * d * d2[k]
     else:
-        for a in range(N):
-            t = 0.0
-            for i in range(a, N):
-                t += G[m, k, GM, a, i] * (xn[i] - V[m, k, C, i])
-            q += t * t
-            if q > qmax:
-                return q
-    return q
+        for k in range(nk):
+            q = 0.0
+            for a in range(N):
+                t = 0.0
+                for i in range(a, N):
+                    t += G[m, k, GM, a, i] * (xn[i] - A[m, AC, i, k])
+                q += t * t
+            qbuf[k] = q
 
 
 @njit(cache=True)
-def train_output(V, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, initG):
+def train_output(V, A, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, initG):
     """Train output m on samples start..n-1 (spec section 4).
 
     Returns the index of the first sample not processed: processing stops early
@@ -499,6 +511,7 @@ def train_output(V, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, initG):
     A2 = np.zeros((N, N))
     A3 = np.zeros((N, N))
     A4 = np.zeros((N, N))
+    qbuf = np.empty(K)
     for t in range(start, n):
         if nrf[m] >= K:
             return t
@@ -509,8 +522,9 @@ def train_output(V, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, initG):
         wsec = 0.0
         imax = -1
         isec = -1
+        _all_q(A, G, m, nk, xn, diag, qbuf)
         for k in range(nk):
-            q = _activation_q(V, G, m, k, xn, diag, qskip)
+            q = qbuf[k]
             if q > qskip:
                 continue
             if kern == 0:
@@ -534,41 +548,42 @@ def train_output(V, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, initG):
                     isec = k
                     wsec = w
             if w > 0.001:
-                _update_rf(V, Q, G, S, I, m, k, xn, y, w, dwdq, ddwdqdq, prm, flg,
+                _update_rf(V, A, Q, G, S, I, m, k, xn, y, w, dwdq, ddwdqdq, prm, flg,
                            xz, xres, s, ecv, ytar, tmp, Ps, Pse, A1, A2, A3, A4)
         # 4.4 creation / 4.5 pruning
         if wmax <= wgen:
             tmpl = -1
             if wmax > 0.1 * wgen and imax >= 0 and I[m, imax, TRUST] != 0:
                 tmpl = imax
-            _init_rf(V, Q, G, S, I, m, nk, tmpl, xn, y, prm, flg, initV, initG)
+            _init_rf(V, A, Q, G, S, I, m, nk, tmpl, xn, y, prm, flg, initV, initG)
             nrf[m] = nk + 1
         elif wsec > wprune and isec >= 0:
             trmax = 0.0
             trsec = 0.0
             for i in range(N):
-                trmax += V[m, imax, DD, i]
-                trsec += V[m, isec, DD, i]
+                trmax += A[m, ADD, i, imax]
+                trsec += A[m, ADD, i, isec]
             p = imax if trmax < trsec else isec
             if p < nk - 1:
-                _copy_rf(V, Q, G, S, I, m, p, nk - 1)
+                _copy_rf(V, A, Q, G, S, I, m, p, nk - 1)
             nrf[m] = nk - 1
     return n
 
 
 @njit(cache=True)
-def _predict_point(V, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern, want_conf, tmp, s):
+def _predict_point(V, A, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern, want_conf, tmp,
+                   qbuf):
     """Spec section 5: prediction and confidence of output m (normalised units)."""
     N = xn.shape[0]
     sum_w = 0.0
     sum_wy = 0.0
     sum_wyy = 0.0
     sum_conf = 0.0
-    for k in range(nrf[m]):
-        if I[m, k, TRUST] == 0:
-            continue
-        q = _activation_q(V, G, m, k, xn, diag, qcut)
-        if q > qcut:
+    nk = nrf[m]
+    _all_q(A, G, m, nk, xn, diag, qbuf)
+    for k in range(nk):
+        q = qbuf[k]
+        if q > qcut or I[m, k, TRUST] == 0:
             continue
         if kern == 0:
             w = math.exp(-0.5 * q)
@@ -615,39 +630,39 @@ def _predict_point(V, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern, want_con
 
 
 @njit(cache=True)
-def predict_batch(V, Q, G, S, I, nrf, X, norm_in, norm_out, qcut, cutoff, diag, kern,
+def predict_batch(V, A, Q, G, S, I, nrf, X, norm_in, norm_out, qcut, cutoff, diag, kern,
                   want_conf, Y, Cf):
     """Predict raw X (n, N) into Y, Cf (n, M) in output units."""
     n, N = X.shape
     M = nrf.shape[0]
     xn = np.empty(N)
     tmp = np.empty(N)
-    s = np.empty(N)
+    qbuf = np.empty(V.shape[1])
     for t in range(n):
         for i in range(N):
             xn[i] = X[t, i] / norm_in[i]
         for m in range(M):
-            yv, cv = _predict_point(V, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern,
-                                    want_conf, tmp, s)
+            yv, cv = _predict_point(V, A, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern,
+                                    want_conf, tmp, qbuf)
             Y[t, m] = yv * norm_out[m]
             Cf[t, m] = cv * norm_out[m]
 
 
 @njit(cache=True)
-def predict_one(V, Q, G, S, I, nrf, norm_in, norm_out, qcut, cutoff, diag, kern, x):
+def predict_one(V, A, Q, G, S, I, nrf, norm_in, norm_out, qcut, cutoff, diag, kern, x):
     """Single raw sample x (N,) -> (y (M,), conf (M,)) in output units."""
     N = x.shape[0]
     M = nrf.shape[0]
     xn = np.empty(N)
     tmp = np.empty(N)
-    s = np.empty(0)
+    qbuf = np.empty(V.shape[1])
     for i in range(N):
         xn[i] = x[i] / norm_in[i]
     y = np.empty(M)
     cf = np.empty(M)
     for m in range(M):
-        yv, cv = _predict_point(V, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern,
-                                True, tmp, s)
+        yv, cv = _predict_point(V, A, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern,
+                                True, tmp, qbuf)
         y[m] = yv * norm_out[m]
         cf[m] = cv * norm_out[m]
     return y, cf

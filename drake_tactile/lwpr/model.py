@@ -228,6 +228,7 @@ class LWPR:
     def _alloc(self, N, M, cap, diag):
         nG = 0 if diag else N
         self._V = np.zeros((M, cap, K.NV, N))
+        self._A = np.zeros((M, K.NA, N, cap))
         self._Q = np.zeros((M, cap, K.NQ, N, N))
         self._G = np.zeros((M, cap, K.NG, nG, nG))
         self._S = np.zeros((M, cap, K.NS))
@@ -237,10 +238,14 @@ class LWPR:
     def _grow(self):
         cap = self._V.shape[1]
         new = max(16, 2 * cap)
-        for name in ("_V", "_Q", "_G", "_S", "_I"):
+        for name in ("_V", "_A", "_Q", "_G", "_S", "_I"):
             old = getattr(self, name)
-            a = np.zeros((old.shape[0], new) + old.shape[2:], dtype=old.dtype)
-            a[:, :cap] = old
+            if name == "_A":  # RF index last
+                a = np.zeros(old.shape[:3] + (new,), dtype=old.dtype)
+                a[..., :cap] = old
+            else:
+                a = np.zeros((old.shape[0], new) + old.shape[2:], dtype=old.dtype)
+                a[:, :cap] = old
             setattr(self, name, a)
 
     def _reset(self, N, M, y1d, cfg):
@@ -260,7 +265,7 @@ class LWPR:
         kid = 0 if str(self.kernel).lower() == "gaussian" else 1
         self._kid = kid
         self._pcut = float(self.cutoff)
-        self._pargs = (self._V, self._Q, self._G, self._S, self._I, self._nrf,
+        self._pargs = (self._V, self._A, self._Q, self._G, self._S, self._I, self._nrf,
                        self._norm_in, self._norm_out, self._qcut(kid), float(self.cutoff),
                        bool(self._diag), kid)
 
@@ -326,7 +331,7 @@ class LWPR:
             yn = np.ascontiguousarray(Yn[:, m])
             start = 0
             while True:
-                start = K.train_output(self._V, self._Q, self._G, self._S, self._I,
+                start = K.train_output(self._V, self._A, self._Q, self._G, self._S, self._I,
                                        self._nrf, m, Xn, yn, start, cfg["prm"],
                                        cfg["flg"], cfg["initV"], cfg["initG"])
                 if start >= n:
@@ -397,8 +402,8 @@ class LWPR:
         Y = np.empty((n, M))
         Cf = np.empty((n, M))
         a = self._pargs
-        K.predict_batch(a[0], a[1], a[2], a[3], a[4], a[5], X, a[6], a[7], a[8], a[9],
-                        a[10], a[11], bool(return_conf), Y, Cf)
+        K.predict_batch(a[0], a[1], a[2], a[3], a[4], a[5], a[6], X, a[7], a[8], a[9],
+                        a[10], a[11], a[12], bool(return_conf), Y, Cf)
         if single:
             Y, Cf = Y[0], Cf[0]
         if self._y1d:
@@ -416,8 +421,8 @@ class LWPR:
                 or not x.flags.c_contiguous:
             x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1)
         a = self._pargs
-        if x.shape[0] != a[6].shape[0]:
-            raise ValueError(f"x has {x.shape[0]} features, expected {a[6].shape[0]}")
+        if x.shape[0] != a[7].shape[0]:
+            raise ValueError(f"x has {x.shape[0]} features, expected {a[7].shape[0]}")
         return K.predict_one(*a, x)
 
     def score(self, X, y):
@@ -447,15 +452,16 @@ class LWPR:
             raise IndexError("no such receptive field")
         v, q, s, i = self._V[output, k], self._Q[output, k], self._S[output, k], \
             self._I[output, k]
+        ac = self._A[output, :, :, k]
         R = int(i[K.NREG])
         N = self.n_features_in_
         if self._diag:
-            Mm, D = np.diag(v[K.MD]), np.diag(v[K.DD])
+            Mm, D = np.diag(v[K.MD]), np.diag(ac[K.ADD])
             alpha, b, h = np.diag(v[K.ALD]), np.diag(v[K.BD]), np.diag(v[K.HD])
         else:
             g = self._G[output, k]
             Mm, D, alpha, b, h = g[K.GM], g[K.GD], g[K.GA], g[K.GB], g[K.GH]
-        out = dict(c=v[K.C], D=D, M=Mm, alpha=alpha, b=b, h=h,
+        out = dict(c=ac[K.AC], D=D, M=Mm, alpha=alpha, b=b, h=h,
                    mean_x=v[K.MEANX], var_x=v[K.VARX], beta0=s[K.BETA0],
                    sum_e2=s[K.SUME2], SSp=s[K.SSP], nReg=R,
                    trustworthy=bool(i[K.TRUST]),
@@ -473,8 +479,8 @@ class LWPR:
     def model_nbytes(self):
         """Bytes of RF state in use (what ``save`` stores, before compression)."""
         self._check_fitted()
-        per_rf = sum(a[0, 0].nbytes for a in (self._V, self._Q, self._G, self._S,
-                                              self._I))
+        per_rf = sum(a[0, 0].nbytes for a in (self._V, self._Q, self._G, self._S, self._I))
+        per_rf += self._A[0, ..., 0].nbytes
         return int(per_rf * int(self._nrf.sum()))
 
     # ------------------------------------------------------------------ persistence
@@ -496,7 +502,7 @@ class LWPR:
         kmax = max(1, int(self._nrf.max()))
         arrays = dict(
             format=np.array(_FORMAT), params=np.array(self._params_json()),
-            V=self._V[:, :kmax], Q=self._Q[:, :kmax], G=self._G[:, :kmax],
+            V=self._V[:, :kmax], A=self._A[..., :kmax], Q=self._Q[:, :kmax], G=self._G[:, :kmax],
             S=self._S[:, :kmax], I=self._I[:, :kmax], nrf=self._nrf,
             norm_in=self._norm_in, norm_out=self._norm_out, mean_x=self.mean_x_,
             var_x=self.var_x_,
@@ -514,7 +520,7 @@ class LWPR:
             if str(z["format"]) != _FORMAT:
                 raise ValueError("not an LWPR model file")
             model = cls(**json.loads(str(z["params"])))
-            for name in ("V", "Q", "G", "S", "I"):
+            for name in ("V", "A", "Q", "G", "S", "I"):
                 setattr(model, "_" + name, np.ascontiguousarray(z[name]))
             model._nrf = np.ascontiguousarray(z["nrf"])
             model._norm_in = np.ascontiguousarray(z["norm_in"])
