@@ -1,0 +1,37 @@
+"""A --quick run of the whole experiment writes a valid metrics.json (both tasks)."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+REQUIRED = {"strategy", "trajectory", "trial", "mass_nmse", "ee_tracking_rmse_m", "ee_tracking_max_m",
+            "torque_rmse_vs_oracle", "ee_tracking_rmse_last2000_m", "mass_nmse_first2000", "mass_nmse_last2000"}
+
+
+@pytest.mark.parametrize("task", ["ball", "dumbbell"])
+def test_quick_run_writes_metrics(task, tmp_path):
+    out = tmp_path / task
+    proc = subprocess.run([sys.executable, str(REPO / "experiments" / "run_diagram.py"), "--task", task, "--quick",
+                           "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    metrics = json.loads((out / "metrics.json").read_text())
+    strategies = {"pid_low_gain", "dynamics", "tactile", "direct", "oracle"} | ({"fixed_mass"} if task == "ball" else set())
+    assert {r["strategy"] for r in metrics["trials"]} == strategies
+    for r in metrics["trials"]:
+        assert REQUIRED <= set(r)
+        assert math.isfinite(r["ee_tracking_rmse_m"]) and r["ee_tracking_rmse_m"] >= 0
+        assert (r["mass_nmse"] is None) == (r["strategy"] not in ("dynamics", "tactile"))
+    # the oracle is exact inverse dynamics: it must track far better than low-gain PID
+    rmse = {r["strategy"]: r["ee_tracking_rmse_m"] for r in metrics["trials"]}
+    assert rmse["oracle"] < 0.1 * rmse["pid_low_gain"]
+    assert set(metrics["regression"]) >= {"direct"} and all(
+        len(v["nmse"]) == (5 if k.startswith("sensor") else 3) for k, v in metrics["regression"].items())
+    assert metrics["timing_s"]["total"] > 0
+    assert (out / "diagrams" / f"{task}_dynamics.dot").is_file()
+    assert any(out.glob("fig*.png"))
+    assert "strategy" in proc.stdout  # the summary table ends the run
