@@ -4,6 +4,7 @@ import io
 import json
 import math
 import numbers
+import sys
 
 import numpy as np
 
@@ -16,6 +17,19 @@ _FORMAT = "drake_tactile.lwpr/1"
 
 class NotFittedError(ValueError, AttributeError):
     """Raised when an unfitted LWPR is used for prediction (sklearn-compatible)."""
+
+
+_NFE_CACHE = []
+
+
+def _not_fitted_error_class():
+    """Our NotFittedError, also a sklearn NotFittedError when sklearn is loaded."""
+    if "sklearn" not in sys.modules:
+        return NotFittedError
+    if not _NFE_CACHE:
+        from sklearn.exceptions import NotFittedError as SkNFE
+        _NFE_CACHE.append(type("NotFittedError", (NotFittedError, SkNFE), {}))
+    return _NFE_CACHE[0]
 
 
 def _check_finite(a, name):
@@ -274,7 +288,7 @@ class LWPR:
 
     def _check_fitted(self):
         if not self._is_fitted():
-            raise NotFittedError(
+            raise _not_fitted_error_class()(
                 f"This {type(self).__name__} instance is not fitted yet. Call 'fit' or "
                 "'partial_fit' with appropriate arguments before using this estimator.")
 

@@ -1,0 +1,438 @@
+"""Tests of drake_tactile.lwpr (issue 4).  Runs in well under a minute."""
+import math
+
+import numpy as np
+import pytest
+
+from drake_tactile.lwpr import LWPR, NotFittedError
+
+
+def cross2d_fn(X):
+    x1, x2 = X[:, 0], X[:, 1]
+    return np.maximum.reduce([np.exp(-10 * x1 ** 2), np.exp(-50 * x2 ** 2),
+                              1.25 * np.exp(-5 * (x1 ** 2 + x2 ** 2))])
+
+
+def cross2d_data(n=20000, seed=0):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-1, 1, (n, 2))
+    y = cross2d_fn(X) + rng.normal(0, 0.1, n)
+    g = np.linspace(-1, 1, 41)
+    Xt = np.array(np.meshgrid(g, g)).reshape(2, -1).T
+    return X, y, Xt, cross2d_fn(Xt)
+
+
+EXAMPLE = dict(init_D=50.0, init_alpha=250.0, w_gen=0.2)
+
+
+@pytest.fixture(scope="module")
+def cross2d_model():
+    X, y, Xt, yt = cross2d_data()
+    m = LWPR(**EXAMPLE, n_epochs=1, random_state=0).fit(X, y)
+    return m, X, y, Xt, yt
+
+
+def state(m):
+    return [a.copy() for a in (m._V, m._A, m._Q, m._G, m._S, m._I, m._nrf)]
+
+
+def same_state(s1, s2):
+    return all(a.shape == b.shape and np.array_equal(a, b) for a, b in zip(s1, s2))
+
+
+# ----------------------------------------------------------------------------- accuracy
+def test_cross2d_example_settings(cross2d_model):
+    m, X, y, Xt, yt = cross2d_model
+    p = m.predict(Xt)
+    assert p.shape == yt.shape
+    nmse = np.mean((p - yt) ** 2) / np.var(yt)
+    assert nmse <= 0.03, nmse
+    assert m.n_receptive_fields_[0] < 80
+    assert m.n_receptive_fields_.shape == (1,)
+
+
+def test_confidence_bounds_cover_and_grow(cross2d_model):
+    m, X, y, Xt, yt = cross2d_model
+    p, c = m.predict(Xt, return_conf=True)
+    assert c.shape == p.shape and np.all(c > 0)
+    assert np.mean(np.abs(p - yt) <= 1.96 * c) >= 0.95
+    # away from the data (|x| <= 1) the bound grows
+    ang = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    rings = []
+    for r in (0.5, 1.2, 1.4, 1.6):
+        Xr = r * np.c_[np.cos(ang), np.sin(ang)]
+        rings.append(np.median(m.predict(Xr, return_conf=True)[1]))
+    assert rings[0] < rings[1] < rings[2] < rings[3], rings
+    # no active RF at all -> 1e20
+    _, cfar = m.predict(np.array([[50.0, 50.0]]), return_conf=True)
+    assert cfar[0] == 1e20
+
+
+def test_confidence_1d_grows_with_distance():
+    rng = np.random.default_rng(1)
+    X = rng.uniform(0, 1, (3000, 1))
+    y = np.sin(6 * X[:, 0]) + 0.05 * rng.normal(size=3000)
+    m = LWPR(init_D=20.0, random_state=0).fit(X, y)
+    xs = np.array([[0.5], [1.1], [1.25], [1.4]])
+    _, c = m.predict(xs, return_conf=True)
+    assert np.all(np.diff(c) > 0), c
+
+
+# ----------------------------------------------------------------------------- incremental
+def test_partial_fit_chunks_equal_one_call():
+    X, y, Xt, _ = cross2d_data(4000, seed=3)
+    Y = np.c_[y, 2 * y - X[:, 0]]
+    m1 = LWPR(**EXAMPLE).partial_fit(X, Y)
+    m2 = LWPR(**EXAMPLE)
+    edges = [0, 1, 2, 7, 100, 101, 1500, 2999, 4000]
+    for a, b in zip(edges[:-1], edges[1:]):
+        m2.partial_fit(X[a:b], Y[a:b])
+    p1, c1 = m1.predict(Xt, return_conf=True)
+    p2, c2 = m2.predict(Xt, return_conf=True)
+    assert np.array_equal(p1, p2) and np.array_equal(c1, c2)
+    assert np.array_equal(m1.n_receptive_fields_, m2.n_receptive_fields_)
+    assert m1.n_data_ == m2.n_data_ == 4000
+    np.testing.assert_array_equal(m1.mean_x_, m2.mean_x_)
+
+
+def test_fit_is_fresh_start_and_epochs():
+    X, y, Xt, _ = cross2d_data(3000, seed=4)
+    m = LWPR(**EXAMPLE, n_epochs=2, random_state=5)
+    p1 = m.fit(X, y).predict(Xt)
+    p2 = m.fit(X, y).predict(Xt)
+    assert np.array_equal(p1, p2)
+    assert m.n_data_ == 6000
+    # no shuffle + 1 epoch == partial_fit from scratch
+    a = LWPR(**EXAMPLE, shuffle=False).fit(X, y).predict(Xt)
+    b = LWPR(**EXAMPLE).partial_fit(X, y).predict(Xt)
+    assert np.array_equal(a, b)
+
+
+def test_multi_output_equals_separate_models():
+    X, y, Xt, _ = cross2d_data(3000, seed=6)
+    Y = np.c_[y, np.sin(3 * X[:, 1])]
+    mm = LWPR(**EXAMPLE).partial_fit(X, Y)
+    pm, cm = mm.predict(Xt, return_conf=True)
+    for j in range(2):
+        ms = LWPR(**EXAMPLE).partial_fit(X, Y[:, j])
+        ps, cs = ms.predict(Xt, return_conf=True)
+        assert np.array_equal(pm[:, j], ps) and np.array_equal(cm[:, j], cs)
+        assert mm.n_receptive_fields_[j] == ms.n_receptive_fields_[0]
+
+
+# ----------------------------------------------------------------------------- predict API
+def test_predict_one_and_single_rows(cross2d_model):
+    m, X, y, Xt, yt = cross2d_model
+    P, Cf = m.predict(Xt[:50], return_conf=True)
+    for i in range(50):
+        y1, c1 = m.predict_one(Xt[i])
+        assert y1.shape == (1,) and c1.shape == (1,)
+        assert y1[0] == P[i] and c1[0] == Cf[i]
+        yr, cr = m.predict(Xt[i], return_conf=True)  # 1-D single sample
+        assert np.ndim(yr) == 0 and yr == P[i] and cr == Cf[i]
+        yr2 = m.predict(Xt[i:i + 1])
+        assert yr2.shape == (1,) and yr2[0] == P[i]
+    y1, _ = m.predict_one(list(Xt[3]))
+    assert y1[0] == P[3]
+    with pytest.raises(ValueError):
+        m.predict_one(np.zeros(3))
+
+
+def test_predict_one_multi_output_shape():
+    X, y, _, _ = cross2d_data(500, seed=7)
+    m = LWPR(**EXAMPLE).partial_fit(X, np.c_[y, y, y])
+    yv, cv = m.predict_one(np.array([0.1, 0.2]))
+    assert yv.shape == (3,) and cv.shape == (3,)
+    assert m.predict(np.array([0.1, 0.2])).shape == (3,)
+    assert m.predict(X[:4]).shape == (4, 3)
+
+
+def test_unfitted_raises():
+    with pytest.raises(NotFittedError):
+        LWPR().predict(np.zeros((2, 2)))
+    with pytest.raises(ValueError):
+        LWPR().predict(np.zeros((2, 2)))
+
+
+# ----------------------------------------------------------------------------- persistence
+def test_save_load_bit_exact(tmp_path, cross2d_model):
+    m, X, y, Xt, yt = cross2d_model
+    path = tmp_path / "model.lwpr"
+    m.save(path)
+    assert path.exists()
+    with np.load(path, allow_pickle=False) as z:  # portable npz, no pickle
+        assert "V" in z.files
+    m2 = LWPR.load(path)
+    p1, c1 = m.predict(Xt, return_conf=True)
+    p2, c2 = m2.predict(Xt, return_conf=True)
+    assert np.array_equal(p1, p2) and np.array_equal(c1, c2)
+    assert m2.get_params() == m.get_params()
+    assert np.array_equal(m2.n_receptive_fields_, m.n_receptive_fields_)
+    # training continues identically after load
+    ma = LWPR.load(path).partial_fit(X[:2000], y[:2000])
+    mb = LWPR.load(path).partial_fit(X[:1000], y[:1000]).partial_fit(X[1000:2000],
+                                                                     y[1000:2000])
+    assert np.array_equal(ma.predict(Xt), mb.predict(Xt))
+
+
+def test_save_load_full_metric_multi_output(tmp_path):
+    X, y, Xt, _ = cross2d_data(1500, seed=8)
+    m = LWPR(init_D=[[40.0, 5.0], [5.0, 30.0]], diag_only=False, meta=True,
+             norm_out=[2.0, 0.5]).partial_fit(X, np.c_[y, -y])
+    m.save(tmp_path / "m.npz")
+    m2 = LWPR.load(tmp_path / "m.npz")
+    a, b = m.predict(Xt, return_conf=True), m2.predict(Xt, return_conf=True)
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+
+
+# ----------------------------------------------------------------------------- validation
+def test_bad_input_raises_and_leaves_model_unchanged():
+    X, y, Xt, _ = cross2d_data(800, seed=9)
+    m = LWPR(**EXAMPLE).partial_fit(X, y)
+    s0, nd0, p0 = state(m), m.n_data_, m.predict(Xt)
+    Xn = X[:10].copy()
+    Xn[3, 1] = np.nan
+    Xi = X[:10].copy()
+    Xi[5, 0] = np.inf
+    yn = y[:10].copy()
+    yn[2] = np.nan
+    yi = y[:10].copy()
+    yi[4] = -np.inf
+    bad_fits = [(Xn, y[:10]), (Xi, y[:10]), (X[:10], yn), (X[:10], yi),
+                (X[:10, :1], y[:10]), (np.c_[X[:10], X[:10]], y[:10]),
+                (X[:10], np.c_[y[:10], y[:10]]), (X[:10], y[:9]), (X[0], y[:1]),
+                (X[:10, :, None], y[:10]), (np.zeros((0, 2)), np.zeros(0)),
+                (X[:10], None)]
+    for Xb, yb in bad_fits:
+        with pytest.raises(ValueError):
+            m.partial_fit(Xb, yb)
+        assert same_state(state(m), s0) and m.n_data_ == nd0
+    for Xb in (Xn, Xi, X[:10, :1], np.zeros((3, 3)), np.zeros(5), X[:2, :, None]):
+        with pytest.raises(ValueError):
+            m.predict(Xb)
+        with pytest.raises(ValueError):
+            m.predict(Xb, return_conf=True)
+    assert same_state(state(m), s0)
+    assert np.array_equal(m.predict(Xt), p0)
+    # a failed fit() of a fitted model (bad data) also leaves it as it was
+    with pytest.raises(ValueError):
+        m.fit(Xn, y[:10])
+    assert same_state(state(m), s0)
+    # bad parameters are reported at fit time, not in __init__
+    for bad in (dict(kernel="box"), dict(init_D=-1.0), dict(norm_in=[1.0, 0.0]),
+                dict(n_epochs=0), dict(init_D=np.ones((3, 3)))):
+        with pytest.raises(ValueError):
+            LWPR(**bad).fit(X, y)
+
+
+# ----------------------------------------------------------------------------- features
+def test_normalisation_is_exact_scaling():
+    X, y, Xt, _ = cross2d_data(2000, seed=10)
+    s_in, s_out = np.array([1024.0, 0.125]), 2.0 ** -10
+    a = LWPR(**EXAMPLE).partial_fit(X, y)
+    b = LWPR(**EXAMPLE, norm_in=s_in, norm_out=s_out).partial_fit(X * s_in, y * s_out)
+    pa, ca = a.predict(Xt, return_conf=True)
+    pb, cb = b.predict(Xt * s_in, return_conf=True)
+    assert np.array_equal(pa * s_out, pb) and np.array_equal(ca * s_out, cb)
+
+
+def test_full_metric_matches_diagonal_without_metric_update():
+    X, y, Xt, _ = cross2d_data(2000, seed=11)
+    kw = dict(EXAMPLE, update_D=False)
+    a = LWPR(**kw).partial_fit(X, y)
+    b = LWPR(**kw, diag_only=False).partial_fit(X, y)
+    assert np.array_equal(a.n_receptive_fields_, b.n_receptive_fields_)
+    np.testing.assert_allclose(a.predict(Xt), b.predict(Xt), rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("kw", [dict(diag_only=False), dict(meta=True),
+                                dict(diag_only=False, meta=True),
+                                dict(kernel="bisquare"), dict(init_D=[50.0, 30.0])])
+def test_variants_learn(kw):
+    X, y, Xt, yt = cross2d_data(6000, seed=12)
+    m = LWPR(**dict(EXAMPLE, **kw), random_state=0).fit(X, y)
+    p, c = m.predict(Xt, return_conf=True)
+    assert np.isfinite(p).all() and np.isfinite(c).all()
+    nmse = np.mean((p - yt) ** 2) / np.var(yt)
+    assert nmse < 0.08, (kw, nmse)
+    for k in range(m.n_receptive_fields_[0]):
+        rf = m.get_rf(0, k)
+        assert np.allclose(rf["D"], rf["M"].T @ rf["M"])
+        assert np.allclose(rf["M"], np.triu(rf["M"]))
+        assert np.all(np.linalg.eigvalsh(rf["D"]) > 0)
+
+
+def test_metric_adapts():
+    X, y, Xt, yt = cross2d_data(6000, seed=13)
+    m = LWPR(**EXAMPLE, random_state=0).fit(X, y)
+    Ds = np.array([np.diag(m.get_rf(0, k)["D"]) for k in range(m.n_receptive_fields_[0])])
+    assert np.abs(Ds - 50.0).max() > 0.5  # D was learned
+    m0 = LWPR(**EXAMPLE, update_D=False, random_state=0).fit(X, y)
+    D0 = np.array([np.diag(m0.get_rf(0, k)["D"]) for k in range(m0.n_receptive_fields_[0])])
+    assert np.all(D0 == 50.0)
+
+
+def test_projections_are_added():
+    rng = np.random.default_rng(14)
+    X = rng.uniform(-1, 1, (6000, 4))
+    y = X @ np.array([1.0, -2.0, 0.5, 3.0]) + 0.3 * X[:, 0] * X[:, 1]
+    m = LWPR(init_D=2.0, random_state=0).fit(X, y)
+    regs = [m.get_rf(0, k)["nReg"] for k in range(m.n_receptive_fields_[0])]
+    assert max(regs) > 2
+
+
+def test_pruning_removes_rfs():
+    X, y, Xt, yt = cross2d_data(4000, seed=15)
+    # large w_gen so RFs overlap strongly; pruning when the 2nd activation > 0.6
+    a = LWPR(**dict(EXAMPLE, w_gen=0.5), random_state=0).fit(X, y)
+    b = LWPR(**dict(EXAMPLE, w_gen=0.5, w_prune=0.6), random_state=0).fit(X, y)
+    assert b.n_receptive_fields_[0] < a.n_receptive_fields_[0]
+    assert np.isfinite(b.predict(Xt)).all()
+
+
+def test_params_clone_repr():
+    m = LWPR(init_D=10.0, norm_in=[1.0, 2.0])
+    assert m.get_params()["init_D"] == 10.0
+    m.set_params(w_gen=0.3)
+    assert m.w_gen == 0.3
+    with pytest.raises(ValueError):
+        m.set_params(bogus=1)
+    sk = pytest.importorskip("sklearn.base")
+    c = sk.clone(m)
+    assert c.get_params()["w_gen"] == 0.3 and c is not m
+    assert "init_D=10.0" in repr(m)
+
+
+# ----------------------------------------------------------------------------- by hand
+def _hand_lwpr_one_rf(xs, ys, init_D, lam0=0.999, tau=0.9999, lamf=0.99999, S2=1e-10):
+    """Direct transcription of the paper/spec formulas for ONE RF with R = 2
+    projections (no metric update/projection addition can trigger this early)."""
+    c = xs[0].copy()
+    D = np.diag(init_D)
+    N = len(c)
+    beta0 = ys[0]
+    mean_x = np.zeros(N)
+    var_x = np.zeros(N)
+    U = np.eye(2, N)
+    P = np.eye(2, N)
+    SXY = np.zeros((2, N))
+    SSX = np.zeros((2, N))
+    SSY = np.zeros(2)
+    SSs2 = np.full(2, S2)
+    beta = np.zeros(2)
+    sum_w = np.full(2, 1e-10)
+    n_data = np.full(2, 1e-10)
+    lam = np.full(2, lam0)
+    SSp = 0.0
+    for x, y in zip(xs[1:], ys[1:]):
+        d = x - c
+        w = math.exp(-0.5 * d @ D @ d)
+        sw = lam[0] * sum_w[0]
+        mean_x = (sw * mean_x + w * x) / (sw + w)
+        var_x = (sw * var_x + w * (x - mean_x) ** 2) / (sw + w)
+        beta0 = (sw * beta0 + w * y) / (sw + w)
+        xz, yz = x - mean_x, y - beta0
+        # PLS with the old U, P
+        s0 = U[0] @ xz
+        xr1 = xz - P[0] * s0
+        s1 = U[1] @ xr1
+        s = np.array([s0, s1])
+        xres = [xz, xr1]
+        e_cv0 = yz - beta[0] * s0
+        target = [yz, e_cv0]
+        sum_w = lam * sum_w + w
+        for r in range(2):
+            SXY[r] = (0.9 + 0.1 * lam[r]) * SXY[r] + w * target[r] * xres[r]
+            if SXY[r] @ SXY[r] > 1e-24:  # spec: skip tiny (first-sample) directions
+                U[r] = SXY[r] / np.linalg.norm(SXY[r])
+            SSs2[r] = lam[r] * SSs2[r] + w * s[r] ** 2
+            SSY[r] = lam[r] * SSY[r] + w * s[r] * target[r]
+            SSX[r] = lam[r] * SSX[r] + w * s[r] * xres[r]
+            beta[r] = SSY[r] / SSs2[r]
+            P[r] = SSX[r] / SSs2[r]
+        SSp = lam[1] * SSp + np.sum(w ** 2 * s ** 2 / SSs2)
+        n_data = lam * n_data + 1
+        lam = tau * lam + lamf * (1 - tau)
+    return dict(c=c, mean_x=mean_x, var_x=var_x, beta0=beta0, U=U, P=P, SXresYres=SXY,
+                SSXres=SSX, SSYres=SSY, SSs2=SSs2, beta=beta, sum_w=sum_w,
+                n_data=n_data, **{"lambda": lam}, SSp=SSp)
+
+
+def test_single_rf_statistics_by_hand():
+    xs = np.array([[0.10, -0.20], [0.15, -0.10], [0.02, -0.25], [0.20, -0.12]])
+    ys = np.array([0.3, 0.5, 0.1, 0.45])
+    init_D = np.array([25.0, 16.0])
+    m = LWPR(init_D=init_D, w_gen=0.1)
+    m.partial_fit(xs, ys)
+    assert m.n_receptive_fields_[0] == 1
+    rf = m.get_rf(0, 0)
+    ref = _hand_lwpr_one_rf(xs, ys, init_D)
+    for key, val in ref.items():
+        np.testing.assert_allclose(rf[key], val, rtol=1e-10, atol=1e-14, err_msg=key)
+    assert rf["nReg"] == 2 and not rf["trustworthy"]
+    np.testing.assert_array_equal(rf["D"], np.diag(init_D))  # too few data to adapt
+    # model-level input statistics (information only; the reference's running
+    # recursion var <- (n var + (x - mean_new)^2) / (n + 1))
+    mx, vx = np.zeros(2), np.zeros(2)
+    for n, x in enumerate(xs):
+        mx = (n * mx + x) / (n + 1)
+        vx = (n * vx + (x - mx) ** 2) / (n + 1)
+    np.testing.assert_allclose(m.mean_x_, xs.mean(0), rtol=1e-12)
+    np.testing.assert_allclose(m.var_x_, vx, rtol=1e-12)
+    assert m.n_data_ == 4
+
+
+def test_prediction_and_confidence_by_hand():
+    rng = np.random.default_rng(16)
+    xs = np.r_[[[0.0, 0.0]], 0.1 * rng.normal(size=(8, 2))]
+    ys = 1.0 + xs @ np.array([0.7, -0.4]) + 0.05 * rng.normal(size=9)
+    init_D = np.array([20.0, 20.0])
+    m = LWPR(init_D=init_D, cutoff=0.0).partial_fit(xs, ys)
+    assert m.n_receptive_fields_[0] == 1
+    rf = m.get_rf(0, 0)
+    assert rf["trustworthy"] and rf["n_data"][1] > 4  # both projections used
+    ref = _hand_lwpr_one_rf(xs, ys, init_D)
+    xq = np.array([0.05, -0.03])
+    # by hand from the RF statistics of the independent transcription
+    w = math.exp(-0.5 * (xq - ref["c"]) @ np.diag(init_D) @ (xq - ref["c"]))
+    xz = xq - ref["mean_x"]
+    s0 = ref["U"][0] @ xz
+    s1 = ref["U"][1] @ (xz - ref["P"][0] * s0)
+    yhat = ref["beta0"] + ref["beta"][0] * s0 + ref["beta"][1] * s1
+    yp, conf = m.predict(xq, return_conf=True)
+    np.testing.assert_allclose(yp, yhat, rtol=1e-10)
+    # sum_e_cv2 is only accumulated after n_data*(1-lambda) > 0.1, i.e. still 0
+    # here; the bound then reduces to sqrt(w * 0 + 0)/w = 0 for a single RF.
+    assert rf["sum_e_cv2"][1] == 0.0 and conf == 0.0
+    sig2 = rf["sum_e_cv2"][1] / (rf["sum_w"][1] - rf["SSp"]) * (
+        1 + w * (s0 ** 2 / ref["SSs2"][0] + s1 ** 2 / ref["SSs2"][1]))
+    assert conf == pytest.approx(math.sqrt(abs(w * sig2)) / w, abs=1e-12)
+
+
+def test_confidence_formula_two_rfs():
+    """Bound of a trained model recomputed from get_rf() statistics."""
+    X, y, Xt, _ = cross2d_data(3000, seed=17)
+    m = LWPR(**EXAMPLE, cutoff=0.001).partial_fit(X, y)
+    xq = np.array([0.31, -0.22])
+    sw = swy = swyy = swc = 0.0
+    for k in range(m.n_receptive_fields_[0]):
+        rf = m.get_rf(0, k)
+        d = xq - rf["c"]
+        w = math.exp(-0.5 * d @ rf["D"] @ d)
+        if not (rf["trustworthy"] and w > 0.001):
+            continue
+        R = rf["nReg"] - (1 if rf["n_data"][-1] <= 4 else 0)
+        xr = xq - rf["mean_x"]
+        yk, ss = rf["beta0"], 0.0
+        for r in range(R):
+            s = rf["U"][r] @ xr
+            xr = xr - rf["P"][r] * s
+            yk += rf["beta"][r] * s
+            ss += s * s / rf["SSs2"][r]
+        sig2 = rf["sum_e_cv2"][R - 1] / (rf["sum_w"][R - 1] - rf["SSp"]) * (1 + w * ss)
+        sw, swy, swyy, swc = sw + w, swy + w * yk, swyy + w * yk * yk, swc + w * sig2
+    assert sw > 0
+    yhat = swy / sw
+    conf = math.sqrt(abs(swc + swyy - swy * yhat)) / sw
+    yp, cp = m.predict(xq, return_conf=True)
+    assert yp == pytest.approx(yhat, rel=1e-10) and cp == pytest.approx(conf, rel=1e-8)
