@@ -245,7 +245,7 @@ class LwprParams:
     shared LWPR_SPEC.md for their meaning). ``norm_in``/``norm_out`` are taken from the
     training data's ranges (the LWPR doc's advice) unless given."""
 
-    init_D: float = 30.0
+    init_D: float = 300.0
     init_alpha: float = 250.0
     w_gen: float = 0.2
     w_prune: float = 1.0

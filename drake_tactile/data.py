@@ -27,7 +27,6 @@ Dataset: :func:`load_dataset` concatenates a context's trajectories (ball: 2 x 5
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import multiprocessing
@@ -52,7 +51,6 @@ from drake_tactile.config import (
     config_hash,
     dump_config,
 )
-import drake_tactile.scene as scene_module
 from drake_tactile.pid import add_pid, hold_torque, set_pid_integral
 from drake_tactile.scene import Scene, build_scene, check_task, set_object_mass, settle
 from drake_tactile.simulation import run_trial
@@ -140,33 +138,6 @@ class CollectionRig:
     simulator: Simulator
 
 
-@contextlib.contextmanager
-def _unsampled_output_ports():
-    """Builds the plant with ``use_sampled_output_ports=False`` (TEMPORARY shim until
-    scene.plant_config sets it; then this is a no-op).
-
-    Measured on Drake 1.51.1: with the default (True) the plant's state output port, read by
-    other systems' discrete updates at t_k, already reports the state after the step
-    x_{k+1}: StepMeasurement latched x_{k+1} (its acceleration was identically 0) and the
-    PID loop differed from tau_k = PID(x_k). With False, tau_k = PID(x_k) and the measured
-    acceleration equals np.diff(v)/dt exactly (tests/test_data.py)."""
-    original = scene_module.plant_config
-    if not original(SceneConfig()).use_sampled_output_ports:
-        yield
-        return
-
-    def patched(config):
-        plant_config = original(config)
-        plant_config.use_sampled_output_ports = False
-        return plant_config
-
-    scene_module.plant_config = patched
-    try:
-        yield
-    finally:
-        scene_module.plant_config = original
-
-
 def build_collection_rig(task: str, jt: JointTrajectory, configs: CollectionConfigs) -> CollectionRig:
     """plant + TrajectorySource -> PidController -> plant; StepMeasurement and TactileSensor
     on the plant's outputs; a VectorLogSink per measured signal, published every step."""
@@ -175,8 +146,7 @@ def build_collection_rig(task: str, jt: JointTrajectory, configs: CollectionConf
     if abs(configs.trajectory.time_step - dt) > 1e-15:
         raise ValueError(f"trajectory time_step {configs.trajectory.time_step} != plant time_step {dt}")
     builder = DiagramBuilder()
-    with _unsampled_output_ports():
-        scene = build_scene(builder, scene_config)
+    scene = build_scene(builder, scene_config)
     plant = scene.plant
     _, demux = add_desired_state_source(builder, jt.traj)
     pid = add_pid(builder, scene, demux.get_output_port(0), configs.pid)
