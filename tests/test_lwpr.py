@@ -33,7 +33,7 @@ def cross2d_model():
 
 
 def state(m):
-    return [a.copy() for a in (m._V, m._A, m._Q, m._G, m._S, m._I, m._nrf)]
+    return [a.copy() for a in (m._V, m._PR, m._A, m._Q, m._G, m._S, m._I, m._nrf)]
 
 
 def same_state(s1, s2):

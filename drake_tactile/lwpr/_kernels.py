@@ -6,9 +6,11 @@ All receptive-field (RF) state lives in a handful of packed arrays, indexed by
 * ``A``  float64 (M, 2, N, K): centre and diagonal of D, RF index last, so the
   activation scan over all RFs is a SIMD loop over contiguous memory.
 * ``V``  float64 (M, K, NV, N): per-RF vectors of length N (diagonal M, alpha,
-  PLS per-projection statistics, ...).
-* ``Q``  float64 (M, K, NQ, N, N): per-RF matrices indexed [projection r, input i]
-  (U, P, SXresYres, SSXres).
+  b, h, mean_x, var_x).
+* ``PR`` float64 (M, K, Rcap, NPR): per-projection scalars (beta, SSs2, ...).
+* ``Q``  float64 (M, K, Rcap, NQ, N): per-projection vectors (U, P, SXresYres,
+  SSXres); Rcap (<= N) grows with the largest number of projections in use, so
+  an RF's state stays small and contiguous (cache-friendly).
 * ``G``  float64 (M, K, NG, N, N) for a full distance metric (M, D, alpha, b, h);
   shape (M, K, NG, 0, 0) when ``diag_only`` (the diagonal versions live in V, so a
   diagonal model touches N, not N*N, numbers per metric array).
@@ -32,16 +34,18 @@ BD = 2       # log alpha (diag_only, meta)
 HD = 3       # IDBD memory trace (diag_only, meta)
 MEANX = 4
 VARX = 5
-BETA = 6
-SSY = 7      # SSYres
-SSS2 = 8
-SUMW = 9
-SUMECV2 = 10
-NDATA = 11
-LAM = 12
-HH = 13      # H_r  (metric memory trace)
-RR = 14      # r_r
-NV = 15
+NV = 6
+# PR fields (per-projection scalars)
+BETA = 0
+SSY = 1      # SSYres
+SSS2 = 2
+SUMW = 3
+SUMECV2 = 4
+NDATA = 5
+LAM = 6
+HH = 7       # H_r  (metric memory trace)
+RR = 8       # r_r
+NPR = 9
 # A fields (centre and diagonal metric, contiguous per RF for the activation scan)
 AC = 0       # centre
 ADD = 1      # diagonal of D (kept in sync for the full metric too)
@@ -90,11 +94,12 @@ NFLG = 4
 
 
 @njit(cache=True)
-def _init_rf(V, A, Q, G, S, I, m, k, tmpl, xn, y, prm, flg, initV, initG):
+def _init_rf(V, PR, A, Q, G, S, I, m, k, tmpl, xn, y, prm, flg, initV, initG):
     """Spec 4.4: create RF k of output m centred at xn (template RF ``tmpl`` or -1)."""
     N = xn.shape[0]
     full = flg[F_DIAG] == 0
     V[m, k, :, :] = 0.0
+    PR[m, k, :, :] = 0.0
     A[m, :, :, k] = 0.0
     Q[m, k, :, :, :] = 0.0
     if full:
@@ -132,19 +137,20 @@ def _init_rf(V, A, Q, G, S, I, m, k, tmpl, xn, y, prm, flg, initV, initG):
             for b in range(a, N):
                 G[m, k, GB, a, b] = math.log(G[m, k, GA, a, b] + 1e-10)
     for j in range(R):
-        V[m, k, SSS2, j] = prm[P_INITS2]
-        Q[m, k, QU, j, j] = 1.0
-        Q[m, k, QP, j, j] = 1.0
-        V[m, k, SUMW, j] = 1e-10
-        V[m, k, NDATA, j] = 1e-10
-        V[m, k, LAM, j] = prm[P_INITLAM]
+        PR[m, k, j, SSS2] = prm[P_INITS2]
+        Q[m, k, j, QU, j] = 1.0
+        Q[m, k, j, QP, j] = 1.0
+        PR[m, k, j, SUMW] = 1e-10
+        PR[m, k, j, NDATA] = 1e-10
+        PR[m, k, j, LAM] = prm[P_INITLAM]
     I[m, k, NREG] = R
     I[m, k, TRUST] = 0
 
 
 @njit(cache=True)
-def _copy_rf(V, A, Q, G, S, I, m, dst, src):
+def _copy_rf(V, PR, A, Q, G, S, I, m, dst, src):
     V[m, dst] = V[m, src]
+    PR[m, dst] = PR[m, src]
     A[m, :, :, dst] = A[m, :, :, src]
     Q[m, dst] = Q[m, src]
     G[m, dst] = G[m, src]
@@ -152,311 +158,7 @@ def _copy_rf(V, A, Q, G, S, I, m, dst, src):
     I[m, dst] = I[m, src]
 
 
-@njit(cache=True)
-def _update_metric(V, A, G, S, I, m, k, xn, w, dwdq, ddwdqdq, ecvR, e, s, prm, flg,
-                   Ps, Pse, A1, A2, A3, A4):
-    """Spec 4.2c: gradient step on M (leave-one-out cost + penalty), optional IDBD."""
-    N = xn.shape[0]
-    v = V[m, k]
-    R = I[m, k, NREG]
-    lam0 = v[LAM, 0]
-    if not (v[NDATA, 0] * (1.0 - lam0) > 0.1):
-        return
-    meta = flg[F_META] != 0
-    e2 = e * e
-    ecv2 = ecvR * ecvR
-    h = 0.0
-    for j in range(R):
-        if v[NDATA, j] * (1.0 - lam0) > 0.1:
-            h += s[j] * s[j] / v[SSS2, j]
-    h *= w
-    W = v[SUMW, 0]
-    if R == 1:
-        E = v[SUMECV2, 0]
-    elif v[NDATA, R - 1] > 2.0 * N:
-        E = v[SUMECV2, R - 1]
-    else:
-        E = v[SUMECV2, R - 2]
-    tm = S[m, k, SUME2] / (E + 1e-10)
-    tm *= tm
-    tm *= tm
-    if tm > 1.0:
-        tm = 1.0
-    dJ1dw = -E / W + ecv2
-    for j in range(R):
-        if v[NDATA, j] * (1.0 - lam0) > 0.1:
-            Ps[j] = s[j] / v[SSS2, j]
-            Pse[j] = e * Ps[j]
-            dJ1dw -= 2.0 * Pse[j] * v[HH, j] + 2.0 * Ps[j] * Ps[j] * v[RR, j]
-        else:
-            Ps[j] = 0.0
-            Pse[j] = 0.0
-    dJ1dw /= W
-    wW = w / W
-    pen2 = 2.0 * prm[P_PEN]
-    ddJ1dwdw = 0.0
-    if meta:
-        sPse = 0.0
-        for j in range(R):
-            sPse += s[j] * Pse[j]
-        ddJ1dwdw = 2.0 * (e2 * h / w - ecv2 / W) + E / (W * W)
-        for j in range(R):
-            ddJ1dwdw += 4.0 * (Pse[j] / W + Ps[j] * sPse) * v[HH, j]
-        ddJ1dwdw /= W
-    metarate = prm[P_METARATE]
-
-    if flg[F_DIAG] != 0:
-        maxM = 0.0
-        for i in range(N):
-            a = abs(v[MD, i])
-            if a > maxM:
-                maxM = a
-        for i in range(N):
-            dx = xn[i] - A[m, AC, i, k]
-            aux = 2.0 * v[MD, i]
-            dqdM = dx * dx * aux
-            dwdM = dqdM * dwdq
-            dJdM = wW * (pen2 * A[m, ADD, i, k] * aux) + dwdM * dJ1dw
-            if meta:
-                ddwdMdM = ddwdqdq * dqdM * dqdM + 2.0 * dwdq * dx * dx
-                ddJ2dMdM = pen2 * (2.0 * A[m, ADD, i, k] + aux * aux)
-                ddJdMdM = wW * ddJ2dMdM + ddwdMdM * dJ1dw + dwdM * dwdM * ddJ1dwdw
-                st = metarate * tm * dJdM * v[HD, i]
-                if st > 0.1:
-                    st = 0.1
-                elif st < -0.1:
-                    st = -0.1
-                b = v[BD, i] - st
-                if b > 10.0:
-                    b = 10.0
-                elif b < -10.0:
-                    b = -10.0
-                v[BD, i] = b
-                al = math.exp(b)
-                v[ALD, i] = al
-                st = 1.0 - al * ddJdMdM * tm
-                if st < 0.0:
-                    st = 0.0
-                v[HD, i] = v[HD, i] * st - al * tm * dJdM
-            delta = v[ALD, i] * tm * dJdM
-            if delta > 0.1 * maxM:
-                v[ALD, i] *= 0.5
-            else:
-                v[MD, i] -= delta
-        for i in range(N):
-            A[m, ADD, i, k] = v[MD, i] * v[MD, i]
-    else:
-        Mk = G[m, k, GM]
-        Dk = G[m, k, GD]
-        Ak = G[m, k, GA]
-        Bk = G[m, k, GB]
-        Hk = G[m, k, GH]
-        maxM = 0.0
-        for a in range(N):
-            for b in range(a, N):
-                t = abs(Mk[a, b])
-                if t > maxM:
-                    maxM = t
-        # A1 = dwdM, A2 = dJdM, A3 = ddwdMdM, A4 = ddJ2dMdM (upper triangles)
-        for n in range(N):
-            for mm in range(n, N):
-                dq = 0.0
-                sa = 0.0
-                sa1 = 0.0
-                for i in range(n, N):
-                    Mni = Mk[n, i]
-                    dq += (xn[i] - A[m, AC, i, k]) * Mni
-                    sa += Dk[i, mm] * Mni
-                    if i == mm:
-                        sa1 += 2.0 * Mni * Mni
-                    else:
-                        sa1 += Mni * Mni
-                dxm = xn[mm] - A[m, AC, mm, k]
-                dq *= 2.0 * dxm
-                A1[n, mm] = dq * dwdq
-                A2[n, mm] = wW * (2.0 * pen2 * sa) + A1[n, mm] * dJ1dw
-                if meta:
-                    A3[n, mm] = ddwdqdq * dq * dq + 2.0 * dwdq * dxm * dxm
-                    A4[n, mm] = 2.0 * pen2 * (Dk[mm, mm] + sa1)
-        if meta:
-            for a in range(N):
-                for b in range(a, N):
-                    ddJdMdM = wW * A4[a, b] + A3[a, b] * dJ1dw + A1[a, b] * A1[a, b] * ddJ1dwdw
-                    st = metarate * tm * A2[a, b] * Hk[a, b]
-                    if st > 0.1:
-                        st = 0.1
-                    elif st < -0.1:
-                        st = -0.1
-                    bb = Bk[a, b] - st
-                    if bb > 10.0:
-                        bb = 10.0
-                    elif bb < -10.0:
-                        bb = -10.0
-                    Bk[a, b] = bb
-                    al = math.exp(bb)
-                    Ak[a, b] = al
-                    st = 1.0 - al * ddJdMdM * tm
-                    if st < 0.0:
-                        st = 0.0
-                    Hk[a, b] = Hk[a, b] * st - al * tm * A2[a, b]
-        for a in range(N):
-            for b in range(a, N):
-                delta = Ak[a, b] * tm * A2[a, b]
-                if delta > 0.1 * maxM:
-                    Ak[a, b] *= 0.5
-                else:
-                    Mk[a, b] -= delta
-        # D = M^T M
-        for a in range(N):
-            for b in range(a, N):
-                t = 0.0
-                for c in range(a + 1):
-                    t += Mk[c, a] * Mk[c, b]
-                Dk[a, b] = t
-                Dk[b, a] = t
-            A[m, ADD, a, k] = Dk[a, a]
-    # memory traces (after the step)
-    omh = 1.0 - h
-    for j in range(R):
-        if v[NDATA, j] * (1.0 - lam0) > 0.1:
-            v[HH, j] = v[LAM, j] * v[HH, j] + (w / omh) * s[j] * ecvR * tm
-            v[RR, j] = v[LAM, j] * v[RR, j] + (w * w * ecv2 / omh) * s[j] * s[j] * tm
-
-
-@njit(cache=True)
-def _update_rf(V, A, Q, G, S, I, m, k, xn, y, w, dwdq, ddwdqdq, prm, flg,
-               xz, xres, s, ecv, ytar, tmp, Ps, Pse, A1, A2, A3, A4):
-    """Spec 4.2a, b, d, e for one RF (and 4.2c via _update_metric)."""
-    N = xn.shape[0]
-    v = V[m, k]
-    sc = S[m, k]
-    U = Q[m, k, QU]
-    P = Q[m, k, QP]
-    SXY = Q[m, k, QSXY]
-    SSX = Q[m, k, QSSX]
-    R = I[m, k, NREG]
-    lam0 = v[LAM, 0]
-    # a. means with forgetting
-    swl = v[SUMW, 0] * lam0
-    inv = 1.0 / (swl + w)
-    for i in range(N):
-        mx = (swl * v[MEANX, i] + w * xn[i]) * inv
-        v[MEANX, i] = mx
-        d = xn[i] - mx
-        xz[i] = d
-        v[VARX, i] = (swl * v[VARX, i] + w * d * d) * inv
-    b0 = (swl * sc[BETA0] + w * y) * inv
-    sc[BETA0] = b0
-    yz = y - b0
-    # b. incremental PLS: project with the old U, P
-    for i in range(N):
-        xres[0, i] = xz[i]
-    for j in range(R):
-        sj = 0.0
-        for i in range(N):
-            sj += U[j, i] * xres[j, i]
-        s[j] = sj
-        if j < R - 1:
-            for i in range(N):
-                xres[j + 1, i] = xres[j, i] - P[j, i] * sj
-    cum = 0.0
-    for j in range(R):
-        cum += v[BETA, j] * s[j]
-        v[SUMW, j] = v[SUMW, j] * v[LAM, j] + w
-        ecv[j] = yz - cum
-    ytar[0] = yz
-    for j in range(1, R):
-        ytar[j] = ecv[j - 1]
-    ws2 = 0.0
-    for j in range(R):
-        lam = v[LAM, j]
-        lslow = 0.9 + 0.1 * lam
-        wyt = w * ytar[j]
-        un = 0.0
-        for i in range(N):
-            hh = SXY[j, i] * lslow + wyt * xres[j, i]
-            SXY[j, i] = hh
-            un += hh * hh
-        if un > 1e-24:
-            un = 1.0 / math.sqrt(un)
-            for i in range(N):
-                U[j, i] = un * SXY[j, i]
-        wsj = w * s[j]
-        v[SSS2, j] = lam * v[SSS2, j] + s[j] * wsj
-        v[SSY, j] = lam * v[SSY, j] + ytar[j] * wsj
-        invs = 1.0 / v[SSS2, j]
-        v[BETA, j] = v[SSY, j] * invs
-        for i in range(N):
-            t = lam * SSX[j, i] + wsj * xres[j, i]
-            SSX[j, i] = t
-            P[j, i] = t * invs
-        ws2 += wsj * wsj * invs
-    sc[SSP] = v[LAM, R - 1] * sc[SSP] + ws2
-    # re-project with the new U, P
-    for i in range(N):
-        tmp[i] = xz[i]
-    for j in range(R):
-        sj = 0.0
-        for i in range(N):
-            sj += U[j, i] * tmp[i]
-        s[j] = sj
-        if j < R - 1:
-            for i in range(N):
-                tmp[i] -= P[j, i] * sj
-    if v[NDATA, R - 1] > 2.0 * N:
-        nR = R
-        ecvR = ecv[R - 1]
-    else:
-        nR = R - 1
-        ecvR = ecv[R - 2] if R >= 2 else yz
-    ypred = 0.0
-    for j in range(nR):
-        ypred += v[BETA, j] * s[j]
-    e = yz - ypred
-    if v[NDATA, 0] * (1.0 - lam0) > 0.1:
-        sc[SUME2] = sc[SUME2] * v[LAM, R - 1] + w * e * e
-        for j in range(R):
-            v[SUMECV2, j] = v[SUMECV2, j] * v[LAM, j] + w * ecv[j] * ecv[j]
-    if v[NDATA, 0] > 2.0 * N:
-        I[m, k, TRUST] = 1
-    # c. distance metric
-    if flg[F_UPDD] != 0:
-        _update_metric(V, A, G, S, I, m, k, xn, w, dwdq, ddwdqdq, ecvR, e, s, prm, flg,
-                       Ps, Pse, A1, A2, A3, A4)
-    # d. add a projection
-    if R < N:
-        mseR = v[SUMECV2, R - 1] / v[SUMW, R - 1] + 1e-10
-        mseR1 = v[SUMECV2, R - 2] / v[SUMW, R - 2] + 1e-10
-        if (mseR < prm[P_ADDTHR] * mseR1 and v[NDATA, R - 1] > 0.99 * v[NDATA, 0]
-                and v[NDATA, R - 1] * (1.0 - v[LAM, R - 1]) > 0.5):
-            v[BETA, R] = 0.0
-            v[SSY, R] = 0.0
-            v[SUMECV2, R] = 0.0
-            v[NDATA, R] = 0.0
-            v[HH, R] = 0.0
-            v[RR, R] = 0.0
-            v[SSS2, R] = prm[P_INITS2]
-            v[SUMW, R] = 1e-10
-            v[LAM, R] = prm[P_INITLAM]
-            for i in range(N):
-                U[R, i] = 0.0
-                P[R, i] = 0.0
-                SXY[R, i] = 0.0
-                SSX[R, i] = 0.0
-            U[R, R] = 1.0
-            P[R, R] = 1.0
-            sc[SSP] = 0.0
-            R += 1
-            I[m, k, NREG] = R
-    # e. bookkeeping
-    tau = prm[P_TAULAM]
-    fl = prm[P_FINALLAM] * (1.0 - tau)
-    for j in range(R):
-        v[NDATA, j] = v[NDATA, j] * v[LAM, j] + 1.0
-        v[LAM, j] = tau * v[LAM, j] + fl
-
-
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _all_q(A, G, m, nk, xn, diag, qbuf):
     """qbuf[k] = (xn-c_k)' D_k (xn-c_k) for all RFs k < nk of output m.
 
@@ -468,11 +170,9 @@ def _all_q(A, G, m, nk, xn, diag, qbuf):
             qbuf[k] = 0.0
         for i in range(N):
             x = xn[i]
-            c = A[m, AC, i]
-            d2 = A[m, ADD, i]
             for k in range(nk):
-                d = x - c[k]
-                qbuf[k] += d * d * d2[k]
+                d = x - A[m, AC, i, k]
+                qbuf[k] += d * d * A[m, ADD, i, k]
     else:
         for k in range(nk):
             q = 0.0
@@ -485,12 +185,12 @@ def _all_q(A, G, m, nk, xn, diag, qbuf):
 
 
 @njit(cache=True)
-def train_output(V, A, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, initG):
+def train_output(V, PR, A, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, initG):
     """Train output m on samples start..n-1 (spec section 4).
 
     Returns the index of the first sample not processed: processing stops early
-    (before a sample) when the RF store of this output is full, so the caller can
-    grow the arrays and call again.
+    when the RF store of this output is full or an RF filled the projection store
+    (Rcap < N), so the caller can grow the arrays and call again.
     """
     n, N = Xn.shape
     K = V.shape[1]
@@ -512,9 +212,11 @@ def train_output(V, A, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, initG
     A3 = np.zeros((N, N))
     A4 = np.zeros((N, N))
     qbuf = np.empty(K)
+    rcap = Q.shape[2]
     for t in range(start, n):
         if nrf[m] >= K:
             return t
+        full_r = False
         xn = Xn[t]
         y = yn[t]
         nk = nrf[m]
@@ -548,14 +250,290 @@ def train_output(V, A, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, initG
                     isec = k
                     wsec = w
             if w > 0.001:
-                _update_rf(V, A, Q, G, S, I, m, k, xn, y, w, dwdq, ddwdqdq, prm, flg,
-                           xz, xres, s, ecv, ytar, tmp, Ps, Pse, A1, A2, A3, A4)
+                # ---- spec 4.2: update RF k (inlined: no per-RF call overhead) ----
+                R = I[m, k, NREG]
+                lam0 = PR[m, k, 0, LAM]
+                # a. means with forgetting
+                swl = PR[m, k, 0, SUMW] * lam0
+                inv = 1.0 / (swl + w)
+                for i in range(N):
+                    mx = (swl * V[m, k, MEANX, i] + w * xn[i]) * inv
+                    V[m, k, MEANX, i] = mx
+                    d = xn[i] - mx
+                    xz[i] = d
+                    V[m, k, VARX, i] = (swl * V[m, k, VARX, i] + w * d * d) * inv
+                b0 = (swl * S[m, k, BETA0] + w * y) * inv
+                S[m, k, BETA0] = b0
+                yz = y - b0
+                # b. incremental PLS: project with the old U, P
+                for i in range(N):
+                    xres[0, i] = xz[i]
+                for j in range(R):
+                    sj = 0.0
+                    for i in range(N):
+                        sj += Q[m, k, j, QU, i] * xres[j, i]
+                    s[j] = sj
+                    if j < R - 1:
+                        for i in range(N):
+                            xres[j + 1, i] = xres[j, i] - Q[m, k, j, QP, i] * sj
+                cum = 0.0
+                for j in range(R):
+                    cum += PR[m, k, j, BETA] * s[j]
+                    PR[m, k, j, SUMW] = PR[m, k, j, SUMW] * PR[m, k, j, LAM] + w
+                    ecv[j] = yz - cum
+                ytar[0] = yz
+                for j in range(1, R):
+                    ytar[j] = ecv[j - 1]
+                ws2 = 0.0
+                for j in range(R):
+                    lam = PR[m, k, j, LAM]
+                    lslow = 0.9 + 0.1 * lam
+                    wyt = w * ytar[j]
+                    un = 0.0
+                    for i in range(N):
+                        hh = Q[m, k, j, QSXY, i] * lslow + wyt * xres[j, i]
+                        Q[m, k, j, QSXY, i] = hh
+                        un += hh * hh
+                    if un > 1e-24:
+                        un = 1.0 / math.sqrt(un)
+                        for i in range(N):
+                            Q[m, k, j, QU, i] = un * Q[m, k, j, QSXY, i]
+                    wsj = w * s[j]
+                    PR[m, k, j, SSS2] = lam * PR[m, k, j, SSS2] + s[j] * wsj
+                    PR[m, k, j, SSY] = lam * PR[m, k, j, SSY] + ytar[j] * wsj
+                    invs = 1.0 / PR[m, k, j, SSS2]
+                    PR[m, k, j, BETA] = PR[m, k, j, SSY] * invs
+                    for i in range(N):
+                        tt = lam * Q[m, k, j, QSSX, i] + wsj * xres[j, i]
+                        Q[m, k, j, QSSX, i] = tt
+                        Q[m, k, j, QP, i] = tt * invs
+                    ws2 += wsj * wsj * invs
+                S[m, k, SSP] = PR[m, k, R - 1, LAM] * S[m, k, SSP] + ws2
+                # re-project with the new U, P
+                for i in range(N):
+                    tmp[i] = xz[i]
+                for j in range(R):
+                    sj = 0.0
+                    for i in range(N):
+                        sj += Q[m, k, j, QU, i] * tmp[i]
+                    s[j] = sj
+                    if j < R - 1:
+                        for i in range(N):
+                            tmp[i] -= Q[m, k, j, QP, i] * sj
+                if PR[m, k, R - 1, NDATA] > 2.0 * N:
+                    nR = R
+                    ecvR = ecv[R - 1]
+                else:
+                    nR = R - 1
+                    ecvR = ecv[R - 2] if R >= 2 else yz
+                ypred = 0.0
+                for j in range(nR):
+                    ypred += PR[m, k, j, BETA] * s[j]
+                e = yz - ypred
+                if PR[m, k, 0, NDATA] * (1.0 - lam0) > 0.1:
+                    S[m, k, SUME2] = S[m, k, SUME2] * PR[m, k, R - 1, LAM] + w * e * e
+                    for j in range(R):
+                        PR[m, k, j, SUMECV2] = PR[m, k, j, SUMECV2] * PR[m, k, j, LAM] + w * ecv[j] * ecv[j]
+                if PR[m, k, 0, NDATA] > 2.0 * N:
+                    I[m, k, TRUST] = 1
+                # c. distance metric
+                if flg[F_UPDD] != 0:
+                    R = I[m, k, NREG]
+                    lam0 = PR[m, k, 0, LAM]
+                    if PR[m, k, 0, NDATA] * (1.0 - lam0) > 0.1:
+                        meta = flg[F_META] != 0
+                        e2 = e * e
+                        ecv2 = ecvR * ecvR
+                        h = 0.0
+                        for j in range(R):
+                            if PR[m, k, j, NDATA] * (1.0 - lam0) > 0.1:
+                                h += s[j] * s[j] / PR[m, k, j, SSS2]
+                        h *= w
+                        W = PR[m, k, 0, SUMW]
+                        if R == 1:
+                            E = PR[m, k, 0, SUMECV2]
+                        elif PR[m, k, R - 1, NDATA] > 2.0 * N:
+                            E = PR[m, k, R - 1, SUMECV2]
+                        else:
+                            E = PR[m, k, R - 2, SUMECV2]
+                        tm = S[m, k, SUME2] / (E + 1e-10)
+                        tm *= tm
+                        tm *= tm
+                        if tm > 1.0:
+                            tm = 1.0
+                        dJ1dw = -E / W + ecv2
+                        for j in range(R):
+                            if PR[m, k, j, NDATA] * (1.0 - lam0) > 0.1:
+                                Ps[j] = s[j] / PR[m, k, j, SSS2]
+                                Pse[j] = e * Ps[j]
+                                dJ1dw -= 2.0 * Pse[j] * PR[m, k, j, HH] + 2.0 * Ps[j] * Ps[j] * PR[m, k, j, RR]
+                            else:
+                                Ps[j] = 0.0
+                                Pse[j] = 0.0
+                        dJ1dw /= W
+                        wW = w / W
+                        pen2 = 2.0 * prm[P_PEN]
+                        ddJ1dwdw = 0.0
+                        if meta:
+                            sPse = 0.0
+                            for j in range(R):
+                                sPse += s[j] * Pse[j]
+                            ddJ1dwdw = 2.0 * (e2 * h / w - ecv2 / W) + E / (W * W)
+                            for j in range(R):
+                                ddJ1dwdw += 4.0 * (Pse[j] / W + Ps[j] * sPse) * PR[m, k, j, HH]
+                            ddJ1dwdw /= W
+                        metarate = prm[P_METARATE]
+
+                        if flg[F_DIAG] != 0:
+                            maxM = 0.0
+                            for i in range(N):
+                                a = abs(V[m, k, MD, i])
+                                if a > maxM:
+                                    maxM = a
+                            for i in range(N):
+                                dx = xn[i] - A[m, AC, i, k]
+                                aux = 2.0 * V[m, k, MD, i]
+                                dqdM = dx * dx * aux
+                                dwdM = dqdM * dwdq
+                                dJdM = wW * (pen2 * A[m, ADD, i, k] * aux) + dwdM * dJ1dw
+                                if meta:
+                                    ddwdMdM = ddwdqdq * dqdM * dqdM + 2.0 * dwdq * dx * dx
+                                    ddJ2dMdM = pen2 * (2.0 * A[m, ADD, i, k] + aux * aux)
+                                    ddJdMdM = wW * ddJ2dMdM + ddwdMdM * dJ1dw + dwdM * dwdM * ddJ1dwdw
+                                    st = metarate * tm * dJdM * V[m, k, HD, i]
+                                    if st > 0.1:
+                                        st = 0.1
+                                    elif st < -0.1:
+                                        st = -0.1
+                                    b = V[m, k, BD, i] - st
+                                    if b > 10.0:
+                                        b = 10.0
+                                    elif b < -10.0:
+                                        b = -10.0
+                                    V[m, k, BD, i] = b
+                                    al = math.exp(b)
+                                    V[m, k, ALD, i] = al
+                                    st = 1.0 - al * ddJdMdM * tm
+                                    if st < 0.0:
+                                        st = 0.0
+                                    V[m, k, HD, i] = V[m, k, HD, i] * st - al * tm * dJdM
+                                delta = V[m, k, ALD, i] * tm * dJdM
+                                if delta > 0.1 * maxM:
+                                    V[m, k, ALD, i] *= 0.5
+                                else:
+                                    V[m, k, MD, i] -= delta
+                            for i in range(N):
+                                A[m, ADD, i, k] = V[m, k, MD, i] * V[m, k, MD, i]
+                        else:
+                            maxM = 0.0
+                            for a in range(N):
+                                for b in range(a, N):
+                                    tt = abs(G[m, k, GM, a, b])
+                                    if tt > maxM:
+                                        maxM = tt
+                            # A1 = dwdM, A2 = dJdM, A3 = ddwdMdM, A4 = ddJ2dMdM (upper triangles)
+                            for nn in range(N):
+                                for mm in range(nn, N):
+                                    dq = 0.0
+                                    sa = 0.0
+                                    sa1 = 0.0
+                                    for i in range(nn, N):
+                                        Mni = G[m, k, GM, nn, i]
+                                        dq += (xn[i] - A[m, AC, i, k]) * Mni
+                                        sa += G[m, k, GD, i, mm] * Mni
+                                        if i == mm:
+                                            sa1 += 2.0 * Mni * Mni
+                                        else:
+                                            sa1 += Mni * Mni
+                                    dxm = xn[mm] - A[m, AC, mm, k]
+                                    dq *= 2.0 * dxm
+                                    A1[nn, mm] = dq * dwdq
+                                    A2[nn, mm] = wW * (2.0 * pen2 * sa) + A1[nn, mm] * dJ1dw
+                                    if meta:
+                                        A3[nn, mm] = ddwdqdq * dq * dq + 2.0 * dwdq * dxm * dxm
+                                        A4[nn, mm] = 2.0 * pen2 * (G[m, k, GD, mm, mm] + sa1)
+                            if meta:
+                                for a in range(N):
+                                    for b in range(a, N):
+                                        ddJdMdM = wW * A4[a, b] + A3[a, b] * dJ1dw + A1[a, b] * A1[a, b] * ddJ1dwdw
+                                        st = metarate * tm * A2[a, b] * G[m, k, GH, a, b]
+                                        if st > 0.1:
+                                            st = 0.1
+                                        elif st < -0.1:
+                                            st = -0.1
+                                        bb = G[m, k, GB, a, b] - st
+                                        if bb > 10.0:
+                                            bb = 10.0
+                                        elif bb < -10.0:
+                                            bb = -10.0
+                                        G[m, k, GB, a, b] = bb
+                                        al = math.exp(bb)
+                                        G[m, k, GA, a, b] = al
+                                        st = 1.0 - al * ddJdMdM * tm
+                                        if st < 0.0:
+                                            st = 0.0
+                                        G[m, k, GH, a, b] = G[m, k, GH, a, b] * st - al * tm * A2[a, b]
+                            for a in range(N):
+                                for b in range(a, N):
+                                    delta = G[m, k, GA, a, b] * tm * A2[a, b]
+                                    if delta > 0.1 * maxM:
+                                        G[m, k, GA, a, b] *= 0.5
+                                    else:
+                                        G[m, k, GM, a, b] -= delta
+                            # D = M^T M
+                            for a in range(N):
+                                for b in range(a, N):
+                                    tt = 0.0
+                                    for c in range(a + 1):
+                                        tt += G[m, k, GM, c, a] * G[m, k, GM, c, b]
+                                    G[m, k, GD, a, b] = tt
+                                    G[m, k, GD, b, a] = tt
+                                A[m, ADD, a, k] = G[m, k, GD, a, a]
+                        # memory traces (after the step)
+                        omh = 1.0 - h
+                        for j in range(R):
+                            if PR[m, k, j, NDATA] * (1.0 - lam0) > 0.1:
+                                PR[m, k, j, HH] = PR[m, k, j, LAM] * PR[m, k, j, HH] + (w / omh) * s[j] * ecvR * tm
+                                PR[m, k, j, RR] = PR[m, k, j, LAM] * PR[m, k, j, RR] + (w * w * ecv2 / omh) * s[j] * s[j] * tm
+                # d. add a projection
+                if R < N:
+                    mseR = PR[m, k, R - 1, SUMECV2] / PR[m, k, R - 1, SUMW] + 1e-10
+                    mseR1 = PR[m, k, R - 2, SUMECV2] / PR[m, k, R - 2, SUMW] + 1e-10
+                    if (mseR < prm[P_ADDTHR] * mseR1 and PR[m, k, R - 1, NDATA] > 0.99 * PR[m, k, 0, NDATA]
+                            and PR[m, k, R - 1, NDATA] * (1.0 - PR[m, k, R - 1, LAM]) > 0.5):
+                        PR[m, k, R, BETA] = 0.0
+                        PR[m, k, R, SSY] = 0.0
+                        PR[m, k, R, SUMECV2] = 0.0
+                        PR[m, k, R, NDATA] = 0.0
+                        PR[m, k, R, HH] = 0.0
+                        PR[m, k, R, RR] = 0.0
+                        PR[m, k, R, SSS2] = prm[P_INITS2]
+                        PR[m, k, R, SUMW] = 1e-10
+                        PR[m, k, R, LAM] = prm[P_INITLAM]
+                        for i in range(N):
+                            Q[m, k, R, QU, i] = 0.0
+                            Q[m, k, R, QP, i] = 0.0
+                            Q[m, k, R, QSXY, i] = 0.0
+                            Q[m, k, R, QSSX, i] = 0.0
+                        Q[m, k, R, QU, R] = 1.0
+                        Q[m, k, R, QP, R] = 1.0
+                        S[m, k, SSP] = 0.0
+                        R += 1
+                        I[m, k, NREG] = R
+                # e. bookkeeping
+                tau = prm[P_TAULAM]
+                fl = prm[P_FINALLAM] * (1.0 - tau)
+                for j in range(R):
+                    PR[m, k, j, NDATA] = PR[m, k, j, NDATA] * PR[m, k, j, LAM] + 1.0
+                    PR[m, k, j, LAM] = tau * PR[m, k, j, LAM] + fl
+                if R >= rcap and rcap < N:
+                    full_r = True
         # 4.4 creation / 4.5 pruning
         if wmax <= wgen:
             tmpl = -1
             if wmax > 0.1 * wgen and imax >= 0 and I[m, imax, TRUST] != 0:
                 tmpl = imax
-            _init_rf(V, A, Q, G, S, I, m, nk, tmpl, xn, y, prm, flg, initV, initG)
+            _init_rf(V, PR, A, Q, G, S, I, m, nk, tmpl, xn, y, prm, flg, initV, initG)
             nrf[m] = nk + 1
         elif wsec > wprune and isec >= 0:
             trmax = 0.0
@@ -565,13 +543,15 @@ def train_output(V, A, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, initG
                 trsec += A[m, ADD, i, isec]
             p = imax if trmax < trsec else isec
             if p < nk - 1:
-                _copy_rf(V, A, Q, G, S, I, m, p, nk - 1)
+                _copy_rf(V, PR, A, Q, G, S, I, m, p, nk - 1)
             nrf[m] = nk - 1
+        if full_r:
+            return t + 1  # caller must give the projection store more room
     return n
 
 
-@njit(cache=True)
-def _predict_point(V, A, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern, want_conf, tmp,
+@njit(cache=True, inline="always")
+def _predict_point(V, PR, A, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern, want_conf, tmp,
                    qbuf):
     """Spec section 5: prediction and confidence of output m (normalised units)."""
     N = xn.shape[0]
@@ -594,7 +574,7 @@ def _predict_point(V, A, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern, want_
             continue
         R = I[m, k, NREG]
         nR = R
-        if V[m, k, NDATA, R - 1] <= 2.0 * N:
+        if PR[m, k, R - 1, NDATA] <= 2.0 * N:
             nR = R - 1
         for i in range(N):
             tmp[i] = xn[i] - V[m, k, MEANX, i]
@@ -603,16 +583,16 @@ def _predict_point(V, A, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern, want_
         for j in range(nR):
             sj = 0.0
             for i in range(N):
-                sj += Q[m, k, QU, j, i] * tmp[i]
+                sj += Q[m, k, j, QU, i] * tmp[i]
             if j < nR - 1:
                 for i in range(N):
-                    tmp[i] -= Q[m, k, QP, j, i] * sj
-            yp += sj * V[m, k, BETA, j]
+                    tmp[i] -= Q[m, k, j, QP, i] * sj
+            yp += sj * PR[m, k, j, BETA]
             if want_conf:
-                sig += sj * sj / V[m, k, SSS2, j]
+                sig += sj * sj / PR[m, k, j, SSS2]
         if want_conf:
             r = nR - 1
-            sig = V[m, k, SUMECV2, r] / (V[m, k, SUMW, r] - S[m, k, SSP]) * (1.0 + w * sig)
+            sig = PR[m, k, r, SUMECV2] / (PR[m, k, r, SUMW] - S[m, k, SSP]) * (1.0 + w * sig)
             sum_wyy += w * yp * yp
             sum_conf += w * sig
         sum_wy += w * yp
@@ -630,7 +610,7 @@ def _predict_point(V, A, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern, want_
 
 
 @njit(cache=True)
-def predict_batch(V, A, Q, G, S, I, nrf, X, norm_in, norm_out, qcut, cutoff, diag, kern,
+def predict_batch(V, PR, A, Q, G, S, I, nrf, X, norm_in, norm_out, qcut, cutoff, diag, kern,
                   want_conf, Y, Cf):
     """Predict raw X (n, N) into Y, Cf (n, M) in output units."""
     n, N = X.shape
@@ -642,14 +622,14 @@ def predict_batch(V, A, Q, G, S, I, nrf, X, norm_in, norm_out, qcut, cutoff, dia
         for i in range(N):
             xn[i] = X[t, i] / norm_in[i]
         for m in range(M):
-            yv, cv = _predict_point(V, A, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern,
+            yv, cv = _predict_point(V, PR, A, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern,
                                     want_conf, tmp, qbuf)
             Y[t, m] = yv * norm_out[m]
             Cf[t, m] = cv * norm_out[m]
 
 
 @njit(cache=True)
-def predict_one(V, A, Q, G, S, I, nrf, norm_in, norm_out, qcut, cutoff, diag, kern, x):
+def predict_one(V, PR, A, Q, G, S, I, nrf, norm_in, norm_out, qcut, cutoff, diag, kern, x):
     """Single raw sample x (N,) -> (y (M,), conf (M,)) in output units."""
     N = x.shape[0]
     M = nrf.shape[0]
@@ -661,7 +641,7 @@ def predict_one(V, A, Q, G, S, I, nrf, norm_in, norm_out, qcut, cutoff, diag, ke
     y = np.empty(M)
     cf = np.empty(M)
     for m in range(M):
-        yv, cv = _predict_point(V, A, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern,
+        yv, cv = _predict_point(V, PR, A, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern,
                                 True, tmp, qbuf)
         y[m] = yv * norm_out[m]
         cf[m] = cv * norm_out[m]

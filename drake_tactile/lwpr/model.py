@@ -241,18 +241,42 @@ class LWPR:
     # ------------------------------------------------------------------ state
     def _alloc(self, N, M, cap, diag):
         nG = 0 if diag else N
+        rcap = min(N, 3)
         self._V = np.zeros((M, cap, K.NV, N))
+        self._PR = np.zeros((M, cap, rcap, K.NPR))
         self._A = np.zeros((M, K.NA, N, cap))
-        self._Q = np.zeros((M, cap, K.NQ, N, N))
+        self._Q = np.zeros((M, cap, rcap, K.NQ, N))
         self._G = np.zeros((M, cap, K.NG, nG, nG))
         self._S = np.zeros((M, cap, K.NS))
         self._I = np.zeros((M, cap, K.NI), dtype=np.int64)
         self._nrf = np.zeros(M, dtype=np.int64)
 
+    def _grow_r(self):
+        """One more projection slot (axis 2 of PR and Q)."""
+        for name in ("_PR", "_Q"):
+            old = getattr(self, name)
+            shp = list(old.shape)
+            shp[2] += 1
+            a = np.zeros(shp, dtype=old.dtype)
+            a[:, :, :old.shape[2]] = old
+            setattr(self, name, a)
+
+    def _ensure_room(self, m):
+        N = self.n_features_in_
+        grew = False
+        if self._nrf[m] >= self._V.shape[1]:
+            self._grow()
+            grew = True
+        nr = self._I[m, :self._nrf[m], K.NREG]
+        while nr.size and nr.max() >= self._Q.shape[2] and self._Q.shape[2] < N:
+            self._grow_r()
+            grew = True
+        return grew
+
     def _grow(self):
         cap = self._V.shape[1]
         new = max(16, 2 * cap)
-        for name in ("_V", "_A", "_Q", "_G", "_S", "_I"):
+        for name in ("_V", "_PR", "_A", "_Q", "_G", "_S", "_I"):
             old = getattr(self, name)
             if name == "_A":  # RF index last
                 a = np.zeros(old.shape[:3] + (new,), dtype=old.dtype)
@@ -279,7 +303,7 @@ class LWPR:
         kid = 0 if str(self.kernel).lower() == "gaussian" else 1
         self._kid = kid
         self._pcut = float(self.cutoff)
-        self._pargs = (self._V, self._A, self._Q, self._G, self._S, self._I, self._nrf,
+        self._pargs = (self._V, self._PR, self._A, self._Q, self._G, self._S, self._I, self._nrf,
                        self._norm_in, self._norm_out, self._qcut(kid), float(self.cutoff),
                        bool(self._diag), kid)
 
@@ -345,12 +369,13 @@ class LWPR:
             yn = np.ascontiguousarray(Yn[:, m])
             start = 0
             while True:
-                start = K.train_output(self._V, self._A, self._Q, self._G, self._S, self._I,
-                                       self._nrf, m, Xn, yn, start, cfg["prm"],
-                                       cfg["flg"], cfg["initV"], cfg["initG"])
+                start = K.train_output(self._V, self._PR, self._A, self._Q, self._G,
+                                       self._S, self._I, self._nrf, m, Xn, yn, start,
+                                       cfg["prm"], cfg["flg"], cfg["initV"],
+                                       cfg["initG"])
+                self._ensure_room(m)
                 if start >= n:
                     break
-                self._grow()
 
     def _rng(self):
         rs = self.random_state
@@ -416,8 +441,8 @@ class LWPR:
         Y = np.empty((n, M))
         Cf = np.empty((n, M))
         a = self._pargs
-        K.predict_batch(a[0], a[1], a[2], a[3], a[4], a[5], a[6], X, a[7], a[8], a[9],
-                        a[10], a[11], a[12], bool(return_conf), Y, Cf)
+        K.predict_batch(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], X, a[8], a[9],
+                        a[10], a[11], a[12], a[13], bool(return_conf), Y, Cf)
         if single:
             Y, Cf = Y[0], Cf[0]
         if self._y1d:
@@ -435,8 +460,8 @@ class LWPR:
                 or not x.flags.c_contiguous:
             x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1)
         a = self._pargs
-        if x.shape[0] != a[7].shape[0]:
-            raise ValueError(f"x has {x.shape[0]} features, expected {a[7].shape[0]}")
+        if x.shape[0] != a[8].shape[0]:
+            raise ValueError(f"x has {x.shape[0]} features, expected {a[8].shape[0]}")
         return K.predict_one(*a, x)
 
     def score(self, X, y):
@@ -467,6 +492,7 @@ class LWPR:
         v, q, s, i = self._V[output, k], self._Q[output, k], self._S[output, k], \
             self._I[output, k]
         ac = self._A[output, :, :, k]
+        pr = self._PR[output, k]
         R = int(i[K.NREG])
         N = self.n_features_in_
         if self._diag:
@@ -479,13 +505,13 @@ class LWPR:
                    mean_x=v[K.MEANX], var_x=v[K.VARX], beta0=s[K.BETA0],
                    sum_e2=s[K.SUME2], SSp=s[K.SSP], nReg=R,
                    trustworthy=bool(i[K.TRUST]),
-                   U=q[K.QU, :R], P=q[K.QP, :R], SXresYres=q[K.QSXY, :R],
-                   SSXres=q[K.QSSX, :R])
+                   U=q[:R, K.QU], P=q[:R, K.QP], SXresYres=q[:R, K.QSXY],
+                   SSXres=q[:R, K.QSSX])
         for name, f in (("beta", K.BETA), ("SSYres", K.SSY), ("SSs2", K.SSS2),
                         ("sum_w", K.SUMW), ("sum_e_cv2", K.SUMECV2),
                         ("n_data", K.NDATA), ("lambda", K.LAM), ("H", K.HH),
                         ("r", K.RR)):
-            out[name] = v[f, :R]
+            out[name] = pr[:R, f]
         del N
         return {k2: (np.array(val, copy=True) if isinstance(val, np.ndarray) else val)
                 for k2, val in out.items()}
@@ -493,7 +519,7 @@ class LWPR:
     def model_nbytes(self):
         """Bytes of RF state in use (what ``save`` stores, before compression)."""
         self._check_fitted()
-        per_rf = sum(a[0, 0].nbytes for a in (self._V, self._Q, self._G, self._S, self._I))
+        per_rf = sum(a[0, 0].nbytes for a in (self._V, self._PR, self._Q, self._G, self._S, self._I))
         per_rf += self._A[0, ..., 0].nbytes
         return int(per_rf * int(self._nrf.sum()))
 
@@ -516,7 +542,7 @@ class LWPR:
         kmax = max(1, int(self._nrf.max()))
         arrays = dict(
             format=np.array(_FORMAT), params=np.array(self._params_json()),
-            V=self._V[:, :kmax], A=self._A[..., :kmax], Q=self._Q[:, :kmax], G=self._G[:, :kmax],
+            V=self._V[:, :kmax], PR=self._PR[:, :kmax], A=self._A[..., :kmax], Q=self._Q[:, :kmax], G=self._G[:, :kmax],
             S=self._S[:, :kmax], I=self._I[:, :kmax], nrf=self._nrf,
             norm_in=self._norm_in, norm_out=self._norm_out, mean_x=self.mean_x_,
             var_x=self.var_x_,
@@ -534,7 +560,7 @@ class LWPR:
             if str(z["format"]) != _FORMAT:
                 raise ValueError("not an LWPR model file")
             model = cls(**json.loads(str(z["params"])))
-            for name in ("V", "A", "Q", "G", "S", "I"):
+            for name in ("V", "PR", "A", "Q", "G", "S", "I"):
                 setattr(model, "_" + name, np.ascontiguousarray(z[name]))
             model._nrf = np.ascontiguousarray(z["nrf"])
             model._norm_in = np.ascontiguousarray(z["norm_in"])
