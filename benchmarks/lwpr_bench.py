@@ -205,8 +205,23 @@ def nmse(Y, P):
     return ((Y - P) ** 2).mean(0) / Y.var(0)
 
 
+def baselines(X, Y, Xt, Yt, norm_in):
+    """Linear least squares and (if scikit-learn is installed) 5-NN nMSE."""
+    A = np.c_[X, np.ones(len(X))]
+    coef = np.linalg.lstsq(A, Y, rcond=None)[0]
+    out = dict(linear=[round(float(v), 6) for v in nmse(Yt, np.c_[Xt, np.ones(len(Xt))] @ coef)])
+    try:
+        from sklearn.neighbors import KNeighborsRegressor
+    except ImportError:
+        return out
+    s = np.ones(X.shape[1]) if norm_in is None else norm_in
+    knn = KNeighborsRegressor(5).fit(X / s, Y)
+    out["knn5"] = [round(float(v), 6) for v in nmse(Yt, knn.predict(Xt / s))]
+    return out
+
+
 def run(preset, split="interleaved", n_train=None, passes=None, seed=0, n_latency=2000,
-        overrides=None):
+        overrides=None, with_baselines=False):
     cfg = PRESETS[preset]
     passes = cfg["passes"] if passes is None else passes
     if cfg["data"] == "cross2d":
@@ -281,6 +296,8 @@ def run(preset, split="interleaved", n_train=None, passes=None, seed=0, n_latenc
         frac_err_within_1p96conf=round(inside, 4),
         warmup_s=round(warm, 2),
     )
+    if with_baselines:
+        res["baselines"] = baselines(X, Y, Xt, Yt, norm_in)
     ref = REFERENCE.get((preset, split if cfg["data"] == "arm14" else "interleaved"))
     if ref is not None:
         res["reference"] = ref
@@ -300,6 +317,8 @@ def main(argv=None):
     ap.add_argument("--passes", type=int, default=None, help="passes over the train set")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--n-latency", type=int, default=2000)
+    ap.add_argument("--baselines", action="store_true",
+                    help="also report linear least squares and 5-NN nMSE")
     ap.add_argument("--set", action="append", default=[], metavar="PARAM=VALUE",
                     help="override an LWPR parameter, e.g. --set update_D=False")
     a = ap.parse_args(argv)
@@ -308,7 +327,8 @@ def main(argv=None):
         k, v = s.split("=", 1)
         ov[k] = json.loads(v.lower()) if v.lower() in ("true", "false") else \
             json.loads(v)
-    res = run(a.preset, a.split, a.n_train, a.passes, a.seed, a.n_latency, ov)
+    res = run(a.preset, a.split, a.n_train, a.passes, a.seed, a.n_latency, ov,
+              a.baselines)
     print(f"# LWPR bench: {res['preset']} data={res['data']} split={res['split']} "
           f"n_train={res['n_train']} passes={res['passes']}")
     print(f"nMSE per output     : {res['nmse']}  (mean {res['nmse_mean']})")
@@ -321,6 +341,8 @@ def main(argv=None):
     print(f"predict(x, conf)    : {res['predict_row_conf_us_median']} us median")
     print(f"model size          : {res['model_mb']} MB")
     print(f"|err| <= 1.96 conf  : {res['frac_err_within_1p96conf']}")
+    if "baselines" in res:
+        print(f"baselines nMSE      : {res['baselines']}")
     if "reference" in res:
         r = res["reference"]
         print(f"reference (C lib)   : nMSE {r['nmse']}, RFs {r['rfs']}, train/s "

@@ -158,7 +158,7 @@ def _copy_rf(V, PR, A, Q, G, S, I, m, dst, src):
     I[m, dst] = I[m, src]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _all_q(A, G, m, nk, xn, diag, qbuf):
     """qbuf[k] = (xn-c_k)' D_k (xn-c_k) for all RFs k < nk of output m.
 
@@ -550,7 +550,7 @@ def train_output(V, PR, A, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, i
     return n
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _predict_point(V, PR, A, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern, want_conf, tmp,
                    qbuf):
     """Spec section 5: prediction and confidence of output m (normalised units)."""
