@@ -281,6 +281,22 @@ def test_projections_are_added():
     assert max(regs) > 2
 
 
+def test_partial_fit_chunks_with_projection_growth():
+    """Chunked == one call also when projections are added (store grows)."""
+    rng = np.random.default_rng(14)
+    X = rng.uniform(-1, 1, (4000, 4))
+    y = X @ np.array([1.0, -2.0, 0.5, 3.0]) + 0.3 * X[:, 0] * X[:, 1]
+    a = LWPR(init_D=2.0).partial_fit(X, y)
+    b = LWPR(init_D=2.0)
+    for i in range(0, 4000, 333):
+        b.partial_fit(X[i:i + 333], y[i:i + 333])
+    assert max(a.get_rf(0, k)["nReg"] for k in range(a.n_receptive_fields_[0])) >= 3
+    Xt = rng.uniform(-1, 1, (300, 4))
+    pa, ca = a.predict(Xt, return_conf=True)
+    pb, cb = b.predict(Xt, return_conf=True)
+    assert np.array_equal(pa, pb) and np.array_equal(ca, cb)
+
+
 def test_pruning_removes_rfs():
     X, y, Xt, yt = cross2d_data(4000, seed=15)
     # large w_gen so RFs overlap strongly; pruning when the 2nd activation > 0.6
