@@ -95,6 +95,20 @@ def test_partial_fit_chunks_equal_one_call():
     np.testing.assert_array_equal(m1.mean_x_, m2.mean_x_)
 
 
+def test_update_returns_predictions_and_equals_partial_fit():
+    X, y, Xt, _ = cross2d_data(3000, seed=18)
+    a = LWPR(**EXAMPLE).partial_fit(X, y)
+    b = LWPR(**EXAMPLE)
+    yp = b.update(X, y)
+    assert yp.shape == y.shape and yp[0] == 0.0  # no RF before the first sample
+    assert np.array_equal(a.predict(Xt), b.predict(Xt))
+    # late in training the update's prediction tracks the (noisy) target
+    assert np.mean((yp[-500:] - cross2d_fn(X[-500:])) ** 2) < 0.01
+    Y2 = b.update(X[:5], y[:5])
+    assert Y2.shape == (5,)
+    assert LWPR().update(X[:4], np.c_[y[:4], y[:4]]).shape == (4, 2)
+
+
 def test_fit_is_fresh_start_and_epochs():
     X, y, Xt, _ = cross2d_data(3000, seed=4)
     m = LWPR(**EXAMPLE, n_epochs=2, random_state=5)

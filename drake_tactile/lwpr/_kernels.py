@@ -185,12 +185,14 @@ def _all_q(A, G, m, nk, xn, diag, qbuf):
 
 
 @njit(cache=True)
-def train_output(V, PR, A, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, initG):
+def train_output(V, PR, A, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, initG,
+                 ypout):
     """Train output m on samples start..n-1 (spec section 4).
 
     Returns the index of the first sample not processed: processing stops early
     when the RF store of this output is full or an RF filled the projection store
-    (Rcap < N), so the caller can grow the arrays and call again.
+    (Rcap < N), so the caller can grow the arrays and call again.  ``ypout[t]``
+    receives the update's prediction (spec 4.3; normalised units).
     """
     n, N = Xn.shape
     K = V.shape[1]
@@ -224,6 +226,8 @@ def train_output(V, PR, A, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, i
         wsec = 0.0
         imax = -1
         isec = -1
+        yp_sum = 0.0
+        yp_w = 0.0
         _all_q(A, G, m, nk, xn, diag, qbuf)
         for k in range(nk):
             q = qbuf[k]
@@ -336,6 +340,9 @@ def train_output(V, PR, A, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, i
                         PR[m, k, j, SUMECV2] = PR[m, k, j, SUMECV2] * PR[m, k, j, LAM] + w * ecv[j] * ecv[j]
                 if PR[m, k, 0, NDATA] > 2.0 * N:
                     I[m, k, TRUST] = 1
+                if I[m, k, TRUST] != 0:  # spec 4.3: prediction of the update
+                    yp_sum += w * (ypred + b0)
+                    yp_w += w
                 # c. distance metric
                 if flg[F_UPDD] != 0:
                     R = I[m, k, NREG]
@@ -528,6 +535,7 @@ def train_output(V, PR, A, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, i
                     PR[m, k, j, LAM] = tau * PR[m, k, j, LAM] + fl
                 if R >= rcap and rcap < N:
                     full_r = True
+        ypout[t] = yp_sum / yp_w if yp_w > 0.0 else 0.0
         # 4.4 creation / 4.5 pruning
         if wmax <= wgen:
             tmpl = -1

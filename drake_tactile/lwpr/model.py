@@ -359,8 +359,10 @@ class LWPR:
                              f"expecting {self.n_features_in_} features as input.")
 
     # ------------------------------------------------------------------ training
-    def _train(self, X, Y, cfg):
+    def _train(self, X, Y, cfg, yp=None):
         n = X.shape[0]
+        if yp is None:
+            yp = np.empty((Y.shape[1], n))
         Xn = np.ascontiguousarray(X / self._norm_in)
         Yn = Y / self._norm_out
         self.n_data_ = int(K.update_input_stats(self.mean_x_, self.var_x_,
@@ -372,7 +374,7 @@ class LWPR:
                 start = K.train_output(self._V, self._PR, self._A, self._Q, self._G,
                                        self._S, self._I, self._nrf, m, Xn, yn, start,
                                        cfg["prm"], cfg["flg"], cfg["initV"],
-                                       cfg["initG"])
+                                       cfg["initG"], yp[m])
                 self._ensure_room(m)
                 if start >= n:
                     break
@@ -408,6 +410,9 @@ class LWPR:
     def partial_fit(self, X, Y):
         """Learn the samples of (X, Y) one by one, in order (incremental)."""
         X, Y, y1d = self._check_Xy(X, Y)
+        return self._partial_fit(X, Y, y1d)
+
+    def _partial_fit(self, X, Y, y1d=False, _yp=None):
         if self._is_fitted():
             self._check_nfeatures(X)
             if Y.shape[1] != self.n_outputs_:
@@ -421,9 +426,20 @@ class LWPR:
             _vector(self.norm_in, X.shape[1], "norm_in")
             _vector(self.norm_out, Y.shape[1], "norm_out")
             self._reset(X.shape[1], Y.shape[1], y1d, cfg)
-        self._train(X, Y, cfg)
+        self._train(X, Y, cfg, _yp)
         self._finish()
         return self
+
+    def update(self, X, Y):
+        """``partial_fit`` that also returns, per sample, the prediction the reference
+        library's ``lwpr_update`` returns: the w-weighted mean of the trustworthy
+        updated RFs' predictions (after their update; 0 if none), in output units.
+        Shape as ``predict`` would give for X."""
+        X2, Y2, y1d = self._check_Xy(X, Y)
+        yp = np.empty((Y2.shape[1], X2.shape[0]))
+        self._partial_fit(X2, Y2, y1d, _yp=yp)
+        out = yp.T * self._norm_out
+        return out[:, 0] if self._y1d else out
 
     # ------------------------------------------------------------------ prediction
     def predict(self, X, return_conf=False):
