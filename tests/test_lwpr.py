@@ -161,6 +161,26 @@ def test_predict_one_multi_output_shape():
     assert m.predict(X[:4]).shape == (4, 3)
 
 
+@pytest.mark.parametrize("kw", [dict(), dict(diag_only=False, init_D=[[60.0, 10.0], [10.0, 40.0]]),
+                                dict(kernel="bisquare")])
+def test_jacobian_matches_finite_differences(kw):
+    X, y, Xt, _ = cross2d_data(4000, seed=19)
+    Y = np.c_[y, X[:, 0] * y]
+    m = LWPR(**dict(EXAMPLE, **kw), norm_in=[2.0, 0.5], norm_out=[1.0, 4.0]).fit(X, Y)
+    Xq = np.random.default_rng(0).uniform(-0.8, 0.8, (20, 2))
+    Yq, J = m.predict_J(Xq)
+    assert J.shape == (20, 2, 2)
+    np.testing.assert_allclose(Yq, m.predict(Xq), rtol=1e-12, atol=1e-14)
+    h = 1e-6
+    for i in range(2):
+        e = np.zeros(2)
+        e[i] = h
+        fd = (m.predict(Xq + e) - m.predict(Xq - e)) / (2 * h)
+        np.testing.assert_allclose(J[:, :, i], fd, rtol=1e-4, atol=1e-5)
+    y1, j1 = LWPR(**EXAMPLE).fit(X, y).predict_J(Xq[0])
+    assert np.ndim(y1) == 0 and j1.shape == (2,)
+
+
 def test_unfitted_raises():
     with pytest.raises(NotFittedError):
         LWPR().predict(np.zeros((2, 2)))

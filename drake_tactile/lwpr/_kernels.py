@@ -671,3 +671,96 @@ def update_input_stats(stats_mean, stats_var, n_data, X):
             a = X[t, i] - mx
             stats_var[i] = (stats_var[i] * nn + a * a) * inv
     return nd
+
+
+@njit(cache=True)
+def predict_jacobian(V, PR, A, Q, G, S, I, nrf, X, norm_in, norm_out, qcut, cutoff, diag,
+                     kern, Y, J):
+    """Predictions Y (n, M) and Jacobians J (n, M, N) = dY/dX for raw X (spec 5)."""
+    n, N = X.shape
+    M = nrf.shape[0]
+    xn = np.empty(N)
+    xz = np.empty(N)
+    a = np.empty(N)
+    slope = np.empty(N)
+    Dx = np.empty(N)
+    dw_sum = np.empty(N)
+    g_sum = np.empty(N)
+    Jres = np.empty((N, N))
+    qbuf = np.empty(V.shape[1])
+    for t in range(n):
+        for i in range(N):
+            xn[i] = X[t, i] / norm_in[i]
+        for m in range(M):
+            nk = nrf[m]
+            _all_q(A, G, m, nk, xn, diag, qbuf)
+            sw = 0.0
+            swy = 0.0
+            for i in range(N):
+                dw_sum[i] = 0.0
+                g_sum[i] = 0.0
+            for k in range(nk):
+                q = qbuf[k]
+                if q > qcut or I[m, k, TRUST] == 0:
+                    continue
+                if kern == 0:
+                    w = math.exp(-0.5 * q)
+                    dwdq = -0.5 * w
+                else:
+                    u = 1.0 - 0.25 * q
+                    w = u * u if u > 0.0 else 0.0
+                    dwdq = -0.5 * u if u > 0.0 else 0.0
+                if not (w > cutoff):
+                    continue
+                R = I[m, k, NREG]
+                nR = R
+                if PR[m, k, R - 1, NDATA] <= 2.0 * N:
+                    nR = R - 1
+                # D (xn - c)
+                if diag:
+                    for i in range(N):
+                        Dx[i] = A[m, ADD, i, k] * (xn[i] - A[m, AC, i, k])
+                else:
+                    for i in range(N):
+                        tt = 0.0
+                        for j in range(N):
+                            tt += G[m, k, GD, i, j] * (xn[j] - A[m, AC, j, k])
+                        Dx[i] = tt
+                # local model and its slope: s_r = a_r . xz with a_r = Jres^T U_r
+                for i in range(N):
+                    xz[i] = xn[i] - V[m, k, MEANX, i]
+                    slope[i] = 0.0
+                    for j in range(N):
+                        Jres[i, j] = 1.0 if i == j else 0.0
+                yk = S[m, k, BETA0]
+                for r in range(nR):
+                    sr = 0.0
+                    for j in range(N):
+                        aj = 0.0
+                        for i in range(N):
+                            aj += Q[m, k, r, QU, i] * Jres[i, j]
+                        a[j] = aj
+                        sr += aj * xz[j]
+                    b = PR[m, k, r, BETA]
+                    yk += b * sr
+                    for j in range(N):
+                        slope[j] += b * a[j]
+                    for i in range(N):
+                        pi = Q[m, k, r, QP, i]
+                        for j in range(N):
+                            Jres[i, j] -= pi * a[j]
+                sw += w
+                swy += w * yk
+                for i in range(N):
+                    dwdx = 2.0 * dwdq * Dx[i]
+                    dw_sum[i] += dwdx
+                    g_sum[i] += yk * dwdx + w * slope[i]
+            if sw > 0.0:
+                yv = swy / sw
+                for i in range(N):
+                    J[t, m, i] = (g_sum[i] - yv * dw_sum[i]) / sw * norm_out[m] / norm_in[i]
+            else:
+                yv = 0.0
+                for i in range(N):
+                    J[t, m, i] = 0.0
+            Y[t, m] = yv * norm_out[m]

@@ -465,6 +465,26 @@ class LWPR:
             Y, Cf = Y[..., 0], Cf[..., 0]
         return (Y, Cf) if return_conf else Y
 
+    def predict_J(self, X):
+        """Predictions and Jacobians dY/dX: returns (Y, J) with J of shape
+        (n, M, N) [(n, N) if trained on 1-D y; a single 1-D sample drops n]."""
+        self._check_fitted()
+        X, single = self._check_X(X, allow_1d=True)
+        self._check_nfeatures(X)
+        if self._pcut != self.cutoff:
+            self._finish()
+        n, M, N = X.shape[0], self.n_outputs_, self.n_features_in_
+        Y = np.empty((n, M))
+        J = np.empty((n, M, N))
+        a = self._pargs
+        K.predict_jacobian(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], X, a[8], a[9],
+                           a[10], a[11], a[12], a[13], Y, J)
+        if single:
+            Y, J = Y[0], J[0]
+        if self._y1d:
+            Y, J = Y[..., 0], J[..., 0, :]
+        return Y, J
+
     def predict_one(self, x):
         """Fast path for one sample: x (N,) -> (y (M,), conf (M,)), output units.
 
