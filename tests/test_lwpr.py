@@ -306,6 +306,19 @@ def test_metric_adapts():
     assert np.all(D0 == 50.0)
 
 
+@pytest.mark.parametrize("diag_only", [True, False])
+def test_meta_learning_adapts_rates(diag_only):
+    X, y, _, _ = cross2d_data(6000, seed=13)
+    m = LWPR(**EXAMPLE, meta=True, diag_only=diag_only, random_state=0).fit(X, y)
+    al = np.array([np.diag(m.get_rf(0, k)["alpha"])
+                   for k in range(m.n_receptive_fields_[0])])
+    assert np.mean(al != 250.0) > 0.5  # IDBD moved the learning rates
+    b = np.array([np.diag(m.get_rf(0, k)["b"]) for k in range(m.n_receptive_fields_[0])])
+    # alpha = exp(b) (except right after a 'halve alpha' safety step) ...
+    assert np.mean(np.isclose(np.exp(b), al, rtol=1e-12)) > 0.9
+    assert np.all(np.abs(b) <= 10)  # ... with b clipped to [-10, 10]
+
+
 def test_projections_are_added():
     rng = np.random.default_rng(14)
     X = rng.uniform(-1, 1, (6000, 4))

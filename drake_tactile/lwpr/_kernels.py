@@ -184,7 +184,7 @@ def _all_q(A, G, m, nk, xn, diag, qbuf):
             qbuf[k] = q
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath={"reassoc", "contract"})
 def train_output(V, PR, A, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, initG,
                  ypout):
     """Train output m on samples start..n-1 (spec section 4).
