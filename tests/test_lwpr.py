@@ -186,6 +186,10 @@ def test_unfitted_raises():
         LWPR().predict(np.zeros((2, 2)))
     with pytest.raises(ValueError):
         LWPR().predict(np.zeros((2, 2)))
+    with pytest.raises(NotFittedError):
+        LWPR().predict_one(np.zeros(2))
+    with pytest.raises(NotFittedError):
+        LWPR().n_receptive_fields_
 
 
 # ----------------------------------------------------------------------------- persistence

@@ -495,7 +495,10 @@ class LWPR:
         if type(x) is not np.ndarray or x.dtype != np.float64 or x.ndim != 1 \
                 or not x.flags.c_contiguous:
             x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1)
-        a = self._pargs
+        try:
+            a = self._pargs
+        except AttributeError:
+            self._check_fitted()
         if x.shape[0] != a[8].shape[0]:
             raise ValueError(f"x has {x.shape[0]} features, expected {a[8].shape[0]}")
         return K.predict_one(*a, x)
