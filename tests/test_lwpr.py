@@ -213,6 +213,20 @@ def test_save_load_bit_exact(tmp_path, cross2d_model):
     assert np.array_equal(ma.predict(Xt), mb.predict(Xt))
 
 
+def test_load_rejects_foreign_or_old_files(tmp_path, cross2d_model):
+    m = cross2d_model[0]
+    m.save(tmp_path / "ok.npz")
+    with np.load(tmp_path / "ok.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    old = dict(arrays)
+    del old["PR"]  # an older layout
+    np.savez(tmp_path / "old.npz", **old)
+    np.savez(tmp_path / "foreign.npz", x=np.zeros(3))
+    for name in ("old.npz", "foreign.npz"):
+        with pytest.raises(ValueError):
+            LWPR.load(tmp_path / name)
+
+
 def test_save_load_full_metric_multi_output(tmp_path):
     X, y, Xt, _ = cross2d_data(1500, seed=8)
     m = LWPR(init_D=[[40.0, 5.0], [5.0, 30.0]], diag_only=False, meta=True,

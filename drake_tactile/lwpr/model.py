@@ -592,12 +592,31 @@ class LWPR:
         with open(path, "wb") as f:
             f.write(buf.getvalue())
 
+    @staticmethod
+    def _check_layout(z, path):
+        """Reject files written by older development versions (other array layout)."""
+        need = {"V": (4, 2, K.NV), "PR": (4, 3, K.NPR), "A": (4, 1, K.NA),
+                "Q": (5, 3, K.NQ), "G": (5, 2, K.NG), "S": (3, 2, K.NS), "I": (3, 2, K.NI)}
+        ok = all(name in z.files for name in need)
+        if ok:
+            for name, (ndim, ax, size) in need.items():
+                a = z[name]
+                ok &= a.ndim == ndim and a.shape[ax] == size
+            if ok:
+                M, kk = z["V"].shape[:2]
+                ok &= z["A"].shape[0] == M and z["A"].shape[3] == kk
+                ok &= all(z[n].shape[:2] == (M, kk) for n in ("PR", "Q", "G", "S", "I"))
+        if not ok:
+            raise ValueError(f"{path}: LWPR file with an incompatible array layout (written "
+                             "by an older development version); retrain and save again")
+
     @classmethod
     def load(cls, path):
         """Read a model written by ``save``; predictions are bit-identical."""
         with np.load(path, allow_pickle=False) as z:
-            if str(z["format"]) != _FORMAT:
-                raise ValueError("not an LWPR model file")
+            if "format" not in z.files or str(z["format"]) != _FORMAT:
+                raise ValueError(f"{path}: not an LWPR model file ({_FORMAT})")
+            cls._check_layout(z, path)
             model = cls(**json.loads(str(z["params"])))
             for name in ("V", "PR", "A", "Q", "G", "S", "I"):
                 setattr(model, "_" + name, np.ascontiguousarray(z[name]))
