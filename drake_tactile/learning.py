@@ -84,10 +84,14 @@ def _train_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, p
     t0 = time.perf_counter()
     cached = path.is_file() and meta_path.is_file()
     if cached:
-        model = LWPR.load(path)
-        meta = json.loads(meta_path.read_text())
-        train_seconds = meta["train_seconds"]
-    else:
+        try:
+            model = LWPR.load(path)
+            train_seconds = json.loads(meta_path.read_text())["train_seconds"]
+        except (ValueError, KeyError, OSError) as err:  # e.g. saved by an older LWPR format
+            if progress:
+                print(f"  {kind}: cached model unusable ({err}); retraining", file=sys.stderr, flush=True)
+            cached = False
+    if not cached:
         if progress:
             print(f"  training {kind}: {X_train.shape[0]} samples, {X_train.shape[1]} -> {Y_train.shape[1]} ...", file=sys.stderr, flush=True)
         model = make_lwpr(params, X_train, Y_train)
