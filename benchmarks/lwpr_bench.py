@@ -163,33 +163,87 @@ def arm3_inverse_dynamics(q, qd, qdd, m_obj):
     return tau, proper_hand
 
 
-def make_arm14(n=120000, seed=0, split="interleaved", dt=0.01, seg_s=24.0):
-    rng = np.random.default_rng(seed)
-    masses = np.array([0.0, 0.5, 1.0, 1.5, 2.0])
-    seg = int(round(seg_s / dt))
+def _figure8_trajectory(n, dt, rng, f0=0.35, amp=(0.9, 0.5, 0.5), centre=(0.0, -0.2, 0.9),
+                       eps=0.3, drift=0.3, f_slow=(1 / 80, 1 / 30)):
+    """Smooth, continuous, quasi-periodic figure-8-like joint trajectory.
+
+    Base yaw at f0, shoulder and elbow pitch at 2 f0 (the figure 8), each with a
+    slow amplitude modulation (depth ``eps``) and a slow drift of its centre
+    (``drift`` x amplitude), at random incommensurate frequencies in ``f_slow``
+    -- so the motion never repeats exactly (the 'blocks' split is a real
+    generalisation test) yet stays on a narrow tube around one figure 8.  A sum of
+    sinusoids, so q, qd, qdd are exact and continuous.  f0 = 0.35 Hz is chosen
+    incommensurate with the 4 s train/test cycle of the 'blocks' split (f0 = 0.25
+    would alias: every training block would see the same half of the yaw cycle).
+    """
+    t = np.arange(n) * dt
+    q = np.tile(np.asarray(centre, dtype=float), (n, 1))
+    qd = np.zeros((n, 3))
+    qdd = np.zeros((n, 3))
+
+    def add(i, a, w, p):
+        arg = w * t + p
+        q[:, i] += a * np.sin(arg)
+        qd[:, i] += a * w * np.cos(arg)
+        qdd[:, i] -= a * w * w * np.sin(arg)
+
+    w0 = 2 * np.pi * f0
+    for i, mult in enumerate((1.0, 2.0, 2.0)):
+        ph = rng.uniform(0, 2 * np.pi)
+        add(i, amp[i], mult * w0, ph)
+        for _ in range(2):   # amplitude modulation = two sidebands
+            om, pm = 2 * np.pi * rng.uniform(*f_slow), rng.uniform(0, 2 * np.pi)
+            a = amp[i] * eps / 2
+            add(i, a, mult * w0 - om, ph - pm + np.pi / 2)
+            add(i, a, mult * w0 + om, ph + pm - np.pi / 2)
+        for _ in range(2):   # slow drift of the centre
+            add(i, drift * amp[i] / 2, 2 * np.pi * rng.uniform(*f_slow),
+                rng.uniform(0, 2 * np.pi))
+    return q, qd, qdd
+
+
+def _segment_trajectories(n, dt, rng, seg):
+    """Old stand-in (kept for comparison, ``--arm-data segments``): an independent
+    random figure 8 every ``seg`` samples (jumps in q at the segment borders)."""
     q = np.empty((n, 3))
     qd = np.empty((n, 3))
     qdd = np.empty((n, 3))
-    m_obj = np.empty(n)
     for s0 in range(0, n, seg):
         idx = np.arange(s0, min(n, s0 + seg))
         t = (idx - s0) * dt
-        k = s0 // seg
-        m_obj[idx] = masses[k % 5]
-        om = 2 * np.pi * rng.uniform(0.15, 0.4)  # figure-8 base frequency
+        om = 2 * np.pi * rng.uniform(0.15, 0.4)
         c = rng.uniform([-0.5, -0.6, 0.4], [0.5, 0.2, 1.4])
         A = rng.uniform([0.4, 0.2, 0.2], [0.9, 0.5, 0.5])
         ph = rng.uniform(0, 2 * np.pi, 3)
-        f = np.array([1.0, 2.0, 2.0])  # figure-8: yaw at w, pitches at 2w
+        f = np.array([1.0, 2.0, 2.0])
         arg = f * om * t[:, None] + ph
         q[idx] = c + A * np.sin(arg)
         qd[idx] = A * f * om * np.cos(arg)
         qdd[idx] = -A * (f * om) ** 2 * np.sin(arg)
+    return q, qd, qdd
+
+
+def make_arm14(n=120000, seed=0, split="interleaved", dt=0.01, seg_s=24.0,
+               variant="figure8"):
+    """arm14 stand-in (LWPR_SPEC.md section 7).  ``variant``: "figure8" (default:
+    one continuous quasi-periodic figure 8, see ``_figure8_trajectory``) or
+    "segments" (the earlier stand-in: a new random figure 8 every 24 s).  The
+    object mass cycles through 0, 0.5, 1, 1.5, 2 kg every ``seg_s`` seconds."""
+    rng = np.random.default_rng(seed)
+    masses = np.array([0.0, 0.5, 1.0, 1.5, 2.0])
+    seg = int(round(seg_s / dt))
+    if variant == "figure8":
+        q, qd, qdd = _figure8_trajectory(n, dt, rng)
+    elif variant == "segments":
+        q, qd, qdd = _segment_trajectories(n, dt, rng, seg)
+    else:
+        raise ValueError(variant)
+    m_obj = masses[(np.arange(n) // seg) % 5]
     tau, prop = arm3_inverse_dynamics(q, qd, qdd, m_obj)
     Smap = rng.normal(size=(5, 3))
     sens = (m_obj[:, None] * prop) @ Smap.T * 1e-4   # 'meters'-like scale
-    sens += 0.01 * sens.std(0) * rng.normal(size=sens.shape)
-    tau += 0.01 * tau.std(0) * rng.normal(size=tau.shape)
+    sens += 0.01 * sens.std(0) * rng.normal(size=sens.shape)   # 1 % noise
+    tau += 0.01 * tau.std(0) * rng.normal(size=tau.shape)      # 1 % noise
     X = np.hstack([q, qd, qdd, sens])
     if split == "interleaved":
         tr = np.arange(n) % 2 == 0
@@ -221,14 +275,14 @@ def baselines(X, Y, Xt, Yt, norm_in):
 
 
 def run(preset, split="interleaved", n_train=None, passes=None, seed=0, n_latency=2000,
-        overrides=None, with_baselines=False):
+        overrides=None, with_baselines=False, arm_data="figure8"):
     cfg = PRESETS[preset]
     passes = cfg["passes"] if passes is None else passes
     if cfg["data"] == "cross2d":
         X, Y, Xt, Yt = make_cross2d(20000 if n_train is None else n_train, seed)
         norm_in, norm_out = None, None
     else:
-        X, Y, Xt, Yt = make_arm14(seed=seed, split=split)
+        X, Y, Xt, Yt = make_arm14(seed=seed, split=split, variant=arm_data)
         if n_train is not None:
             X, Y = X[:n_train], Y[:n_train]
         norm_in = X.max(0) - X.min(0)
@@ -281,6 +335,9 @@ def run(preset, split="interleaved", n_train=None, passes=None, seed=0, n_latenc
     inside = float(np.mean(np.abs(Yt - P) <= 1.96 * Cf))
     res = dict(
         preset=preset, data=cfg["data"], split=split if cfg["data"] == "arm14" else None,
+        arm_data=arm_data if cfg["data"] == "arm14" else None,
+        normalisation=("norm_in = training range (max-min) per input, norm_out = range "
+                       "per output" if cfg["data"] == "arm14" else "none (1)"),
         n_train=int(X.shape[0]), n_test=int(Xt.shape[0]), passes=passes,
         params={k: v for k, v in cfg["params"].items()}, overrides=overrides or {},
         nmse=[round(float(v), 6) for v in e], nmse_mean=round(float(e.mean()), 6),
@@ -317,6 +374,9 @@ def main(argv=None):
     ap.add_argument("--passes", type=int, default=None, help="passes over the train set")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--n-latency", type=int, default=2000)
+    ap.add_argument("--arm-data", default="figure8", choices=["figure8", "segments"],
+                    help="arm14 stand-in: one quasi-periodic figure 8 (default) or the "
+                         "older independent random figure 8 per 24 s segment")
     ap.add_argument("--baselines", action="store_true",
                     help="also report linear least squares and 5-NN nMSE")
     ap.add_argument("--set", action="append", default=[], metavar="PARAM=VALUE",
@@ -328,7 +388,7 @@ def main(argv=None):
         ov[k] = json.loads(v.lower()) if v.lower() in ("true", "false") else \
             json.loads(v)
     res = run(a.preset, a.split, a.n_train, a.passes, a.seed, a.n_latency, ov,
-              a.baselines)
+              a.baselines, a.arm_data)
     print(f"# LWPR bench: {res['preset']} data={res['data']} split={res['split']} "
           f"n_train={res['n_train']} passes={res['passes']}")
     print(f"nMSE per output     : {res['nmse']}  (mean {res['nmse_mean']})")
