@@ -517,3 +517,37 @@ def test_confidence_formula_two_rfs():
     conf = math.sqrt(abs(swc + swyy - swy * yhat)) / sw
     yp, cp = m.predict(xq, return_conf=True)
     assert yp == pytest.approx(yhat, rel=1e-10) and cp == pytest.approx(conf, rel=1e-8)
+
+
+def _greedy_cover(Xn, D, w_gen):
+    """Independent statement of spec 4.4 with a fixed metric: a sample creates an
+    RF at itself iff no existing RF has activation exp(-q/2) > w_gen."""
+    C = []
+    for x in Xn:
+        wmax = max((math.exp(-0.5 * float(((x - c) ** 2 * D).sum())) for c in C),
+                   default=0.0)
+        if wmax <= w_gen:
+            C.append(x.copy())
+    return np.array(C)
+
+
+@pytest.mark.parametrize("w_gen", [0.1, 0.3])
+def test_rf_creation_is_the_greedy_w_gen_cover_in_normalised_space(w_gen):
+    # Spec 1 + 4.4 (+ 4.2: the D update is off, pruning off by the default w_prune=1):
+    # the RF count and centres are a pure function of the normalised inputs,
+    # init_D and w_gen -- this is why the RF count at init_D >= 30 (where D hardly
+    # moves) measures the data's coverage, not the update rules.
+    rng = np.random.default_rng(3)
+    norm_in = np.array([2.0, 0.5, 10.0])
+    X = rng.uniform(-1, 1, (400, 3)) * norm_in
+    y = np.sin(X[:, 0]) + X[:, 1]
+    D = np.array([9.0, 16.0, 4.0])
+    m = LWPR(init_D=D, w_gen=w_gen, norm_in=norm_in, update_D=False).partial_fit(X, y)
+    C = _greedy_cover(X / norm_in, D, w_gen)
+    assert m.n_receptive_fields_[0] == len(C)
+    got = np.array([m.get_rf(0, k)["c"] for k in range(len(C))])
+    np.testing.assert_array_equal(got, C)
+    # with the metric update on, the activation test uses the adapted D; at a
+    # small learning rate the cover is (nearly) unchanged
+    m2 = LWPR(init_D=D, w_gen=w_gen, norm_in=norm_in, init_alpha=1e-3).partial_fit(X, y)
+    assert abs(int(m2.n_receptive_fields_[0]) - len(C)) <= 1
