@@ -7,13 +7,27 @@ Data sets (LWPR_SPEC.md §7, generated here with numpy):
   + N(0, 0.1^2), x ~ U[-1, 1]^2; test on the clean 41 x 41 grid.
 * arm14: a 3-DOF spatial arm (base yaw, shoulder and elbow pitch; gravity,
   viscous + smooth Coulomb friction), rigid-body inverse dynamics (Newton-Euler)
-  along smooth figure-8-like joint trajectories, carrying an object of one of five
-  masses (0, 0.5, 1, 1.5, 2 kg, changing every 24 s).  Input (q, qd, qdd, s) with 5
+  along one smooth, continuous, quasi-periodic figure-8 joint trajectory (yaw at
+  0.35 Hz, pitches at 0.7 Hz, slow incommensurate amplitude modulation and centre
+  drift, so it never repeats exactly), carrying an object of one of five masses
+  (0, 0.5, 1, 1.5, 2 kg, cycling every 24 s).  Input (q, qd, qdd, s) with 5
   'sensor' channels linear in mass x the end effector's proper acceleration seen
-  in the hand frame (+1 % noise); output the 3 joint torques (+1 % noise).  120k
-  samples at 100 Hz.  Split 'interleaved' (even samples train, odd test) or
-  'blocks' (alternating 2 s chunks).  Inputs are normalised by their training
-  range (norm_in), outputs by their range (norm_out).
+  in the hand frame (+1 % of std noise); output the 3 joint torques (+1 % of std
+  noise, i.e. a 1e-4 nMSE floor).  120k samples at 100 Hz.  Split 'interleaved'
+  (even samples train, odd test) or 'blocks' (alternating 2 s chunks).
+  Normalisation: norm_in = training range (max - min) of each input, norm_out =
+  range of each output (the LWPR doc's advice: norm_in from the input ranges).
+  The reference's exact trajectories are not recorded; the free parameters were
+  chosen so that the data's fingerprints match LWPR_SPEC.md section 7: the
+  w_gen cover of the normalised inputs at init_D = 30 (which fixes the RF count
+  when D hardly moves: ~184 RFs/output vs the reference's 647/3 = 216), 5-NN
+  'blocks' nMSE (0.013 vs 0.0145) and linear nMSE (0.027 vs 0.035).  Not matched:
+  5-NN interleaved (0.0013 vs 0.00046) and the growth of the cover with init_D
+  (ours 102 / 552 / 2034 RFs at D10 / D30 / D60 vs the reference's 260 / 647 /
+  1020: its data are 'lower-dimensional' at fine scales than this stand-in).
+  ``--arm-data segments`` gives the earlier stand-in (an independent random
+  figure 8 every 24 s, with jumps at the borders): its inputs cover ~2.5x more
+  normalised volume, hence ~2.2x the reference's RFs at the same settings.
 
 Reported: nMSE per output, #RFs, training samples/s (all outputs; passes x
 n_train / time), predictions/s with and without confidence (batch ``predict``),
