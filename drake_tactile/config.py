@@ -232,6 +232,11 @@ class ControlConfig:
     """Std of the measured-torque noise at test [N m] (the trials differ by its seed)."""
     sensor_noise_std: float = 1e-6
     """Std of the sensor noise at test [m] (readings are ~1e-3 m; their mass signal ~1e-4)."""
+    torque_model_std: float = 0.0
+    """A floor [N m] added (in variance) to the torque maps' LWPR confidence in the Kalman
+    filter's Sigma: the model error off the training manifold that LWPR's bound misses."""
+    sensor_model_std: float = 0.0
+    """The same floor [m] for the sensor maps."""
 
     def feedback_fraction_for(self, task: str) -> float:
         if self.feedback_fraction >= 0:
@@ -246,6 +251,13 @@ class LwprParams:
     training data's ranges (the LWPR doc's advice) unless given."""
 
     init_D: float = 300.0
+    """Initial distance metric (diagonal) in the range-normalised input space."""
+    init_D_acc: float = -1.0
+    """init_D on the acceleration inputs (vdot); < 0: ``init_D``. Torques (and, through
+    the object's inertial force, sensor values) are linear in vdot, so receptive fields
+    may be wide along it (LWPR doc, tuning step 5; the paper hand-tuned widths per input)."""
+    init_D_sensor: float = -1.0
+    """init_D on the sensor inputs of the direct map; < 0: ``init_D``."""
     init_alpha: float = 250.0
     w_gen: float = 0.2
     w_prune: float = 1.0
@@ -274,8 +286,8 @@ class LearningConfig:
     """Heavier labelled mass; < 0: the task's paper value (ball 0.03, dumbbell 0.06)."""
     direct_masses: list[float] = field(default_factory=lambda: [round(0.005 * k, 3) for k in range(1, 13)])
     """The direct map's unlabelled contexts (paper: 0.005 ... 0.06 in steps of 0.005)."""
-    torque: LwprParams = field(default_factory=LwprParams)
-    sensor: LwprParams = field(default_factory=LwprParams)
+    torque: LwprParams = field(default_factory=lambda: LwprParams(init_D_acc=30.0))
+    sensor: LwprParams = field(default_factory=lambda: LwprParams(init_D_acc=30.0))
     direct: LwprParams = field(default_factory=LwprParams)
 
     def m2_for(self, task: str) -> float:

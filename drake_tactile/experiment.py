@@ -115,8 +115,8 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
     cc = collection_configs(config)
     m1, m2 = config.learning.m1, config.learning.m2_for(config.task)
     models, regression = Models(), {}
-    noise_tau = config.control.tau_noise_std**2
-    noise_s = config.control.sensor_noise_std**2
+    noise_tau = config.control.tau_noise_std**2 + config.control.torque_model_std**2
+    noise_s = config.control.sensor_noise_std**2 + config.control.sensor_model_std**2
     if wanted & {"torque", "sensor"}:
         ds = load_dataset(config.task, [m1, m2], config.training_trajectories, cc, progress=progress)
         if "torque" in wanted:

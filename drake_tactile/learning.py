@@ -50,7 +50,15 @@ def make_lwpr(params: LwprParams, X: np.ndarray, Y: np.ndarray) -> LWPR:
     norm_in = np.asarray(kw.pop("norm_in") or _range(X), dtype=float)
     norm_out = np.asarray(kw.pop("norm_out") or _range(Y), dtype=float)
     seed = kw.pop("seed")
-    return LWPR(norm_in=norm_in, norm_out=norm_out, random_state=seed, shuffle=True, **kw)
+    d_acc, d_sensor = kw.pop("init_D_acc"), kw.pop("init_D_sensor")
+    n = X.shape[1]
+    init_D = np.full(n, float(kw.pop("init_D")))
+    if n >= 9:  # inputs (q, v, vdot[, s]) of the 3-joint arm
+        if d_acc >= 0:
+            init_D[6:9] = d_acc
+        if d_sensor >= 0:
+            init_D[9:] = d_sensor
+    return LWPR(init_D=init_D, norm_in=norm_in, norm_out=norm_out, random_state=seed, shuffle=True, **kw)
 
 
 @dataclass
