@@ -1,0 +1,43 @@
+"""learning.py: nMSE, per-input LWPR widths, and the on-disk model cache."""
+
+import numpy as np
+import pytest
+
+from drake_tactile.config import LwprParams
+from drake_tactile.learning import make_lwpr, nmse, train_map
+
+
+def test_nmse_by_hand():
+    y = np.array([[0.0, 1.0], [2.0, 1.0], [4.0, 4.0]])
+    y_hat = y + np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]])
+    # column 0: mse 2/3, var 8/3 -> 0.25; column 1: mse 1/3, var 2 -> 1/6
+    np.testing.assert_allclose(nmse(y, y_hat), [0.25, 1 / 6])
+
+
+def test_per_input_widths_and_range_normalisation():
+    X = np.column_stack([np.linspace(0, 2, 50)] * 14)
+    Y = np.column_stack([np.linspace(-1, 3, 50)] * 3)
+    m = make_lwpr(LwprParams(init_D=300.0, init_D_acc=30.0, init_D_sensor=5.0), X, Y)
+    D = np.asarray(m.get_params()["init_D"])
+    np.testing.assert_array_equal(D, [300.0] * 6 + [30.0] * 3 + [5.0] * 5)
+    np.testing.assert_allclose(m.get_params()["norm_in"], 2.0)
+    np.testing.assert_allclose(m.get_params()["norm_out"], 4.0)
+
+
+def test_model_cache_round_trip_and_stale_file(tmp_path, capsys):
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-1, 1, size=(400, 2))
+    Y = np.sin(2 * X[:, :1]) + X[:, 1:] ** 2
+    params = LwprParams(init_D=20.0, n_epochs=2)
+    first = train_map("toy", X, Y, params, "k1", model_dir=tmp_path, progress=False)
+    again = train_map("toy", X, Y, params, "k1", model_dir=tmp_path, progress=False)
+    assert not first.cached and again.cached
+    np.testing.assert_array_equal(first.model.predict(X), again.model.predict(X))
+    assert first.nmse_test == again.nmse_test and first.nmse_test[0] < 0.05
+    # a cached file that cannot be loaded (e.g. an older format) is retrained, not fatal
+    (path,) = tmp_path.glob("toy_k1*.npz")
+    path.write_bytes(b"not an npz")
+    redo = train_map("toy", X, Y, params, "k1", model_dir=tmp_path, progress=True)
+    assert not redo.cached
+    assert "retraining" in capsys.readouterr().err
+    np.testing.assert_array_equal(redo.model.predict(X), first.model.predict(X))
