@@ -15,6 +15,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def _trace(out_dir: Path, strategy, trajectory, trial=0):
     path = out_dir / "traces" / f"{strategy}_traj{trajectory:g}_trial{trial}.npz"
     return dict(np.load(path)) if path.is_file() else None
@@ -40,11 +47,7 @@ def plot_mass_estimates(out_dir: Path, metrics: dict, strategy: str, fname: str,
         ax.set_ylim(-0.2 * top, top)
     axes[0][0].legend(fontsize=6)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    path = out_dir / fname
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out_dir / fname)
 
 
 def plot_hand_paths(out_dir: Path, metrics: dict, fname: str, title: str, plane=(1, 2)) -> Path:
@@ -77,11 +80,7 @@ def plot_hand_paths(out_dir: Path, metrics: dict, fname: str, title: str, plane=
     ax.set_aspect("equal", adjustable="datalim")
     ax.legend(fontsize=7)
     ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    path = out_dir / fname
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out_dir / fname)
 
 
 def plot_hinge(out_dir: Path, metrics: dict, fname: str = "hinge_angle.png") -> Path | None:
@@ -99,11 +98,7 @@ def plot_hinge(out_dir: Path, metrics: dict, fname: str = "hinge_angle.png") -> 
     ax.set_xlabel("time [s]")
     ax.set_ylabel("hinge angle [rad]")
     ax.legend(fontsize=6, ncol=3)
-    fig.tight_layout()
-    path = out_dir / fname
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, out_dir / fname)
 
 
 def plot_results(out_dir) -> list[Path]:

@@ -24,7 +24,7 @@ at its end) is paired with the measured sample x_k of that step (StepMeasurement
 estimate feeds the feed-forward from the next step on.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -95,7 +95,6 @@ class TestRig:
     composite: object
     measurement: StepMeasurement
     kalman: KalmanMassEstimator | None = None
-    extras: dict = field(default_factory=dict)
 
 
 def mass_trajectory(masses: np.ndarray, time_step: float) -> PiecewisePolynomial:

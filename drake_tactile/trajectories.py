@@ -40,6 +40,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from drake_tactile.scene import check_task  # noqa: F401  (re-exported)
 from drake_tactile.config import TASKS, SceneConfig, TrajectoryConfig, dump_config
 
 TRAJECTORY_ALIASES = {
@@ -51,12 +52,6 @@ TRAJECTORY_ALIASES = {
 
 class WorkspaceError(ValueError):
     """A desired path the arm cannot follow (outside the reach, a singularity, joint limits)."""
-
-
-def check_task(task: str) -> str:
-    if task not in TASKS:
-        raise ValueError(f"unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
-    return task
 
 
 def trajectory_names(task: str, config: TrajectoryConfig | None = None) -> list[float]:
