@@ -41,7 +41,7 @@ from pydrake.systems.primitives import Demultiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_tactile.scene import check_task  # noqa: F401  (re-exported)
-from drake_tactile.config import TASKS, SceneConfig, TrajectoryConfig, dump_config
+from drake_tactile.config import SceneConfig, TrajectoryConfig, dump_config
 
 TRAJECTORY_ALIASES = {
     "ball": {"small": 0.9, "medium": 0.95, "big": 1.0},
