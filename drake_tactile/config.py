@@ -185,6 +185,33 @@ class PidConfig:
 
 
 @dataclass
+class ExcitationConfig:
+    """Persistent excitation of training trajectories (beyond the paper; data.py,
+    trajectories.excited_trajectory).
+
+    An excited copy of a training trajectory adds to every joint a smooth multisine,
+    sum_f (acc / (2 pi f)^2) sin(2 pi f t + phase), faded in and out over ``ramp_s`` (so the
+    motion still starts and ends at rest); joint j uses the frequencies times
+    (1 + joint_spread j), phases are seeded. With the paper's data alone (two PID-tracked
+    eights) the joint acceleration is almost a function of (q, v), so a learned torque map
+    cannot tell the arm's inertia apart (measured: its d tau / d vdot is 0.4-16 % of Drake's
+    mass matrix) and the torque-based mass estimate destabilises the composite loop.
+    The high frequencies keep the copies within ~2 mrad of the path in q while their
+    accelerations vary by several rad/s^2."""
+
+    acc: float = 2.0
+    """Acceleration amplitude of each sine [rad/s^2]."""
+    freqs_hz: list[float] = field(default_factory=lambda: [4.1, 5.3, 6.7])
+    """Sine frequencies [Hz] (of joint 0; see joint_spread)."""
+    joint_spread: float = 0.13
+    """Joint j's frequencies are freqs_hz * (1 + joint_spread * j) (decorrelates joints)."""
+    ramp_s: float = 0.3
+    """Fade-in and fade-out time (sin^2 window) [s]."""
+    seed: int = 0
+    """Seed of the phases (with the copy index and the trajectory)."""
+
+
+@dataclass
 class DataConfig:
     """Training-data collection under PID control (data.py, paper 6.5)."""
 
@@ -199,8 +226,10 @@ class DataConfig:
     at the real speed); 0 = the whole trajectory."""
     workers: int = 2
     """Parallel worker processes (the machine has 2 cores)."""
+    excitation: ExcitationConfig = field(default_factory=ExcitationConfig)
+    """The signal of excited trajectory copies (how many a map uses: LearningConfig)."""
 
-__all__ += ["EightConfig", "LineConfig", "TrajectoryConfig", "PidConfig", "DataConfig"]
+__all__ += ["EightConfig", "LineConfig", "TrajectoryConfig", "PidConfig", "ExcitationConfig", "DataConfig"]
 
 
 # ---------------------------------------------------------------------------------------
@@ -289,6 +318,21 @@ class LearningConfig:
     torque: LwprParams = field(default_factory=lambda: LwprParams(init_D_acc=30.0))
     sensor: LwprParams = field(default_factory=lambda: LwprParams(init_D_acc=30.0))
     direct: LwprParams = field(default_factory=LwprParams)
+    torque_excited_copies: int = 2
+    """Excited copies (DataConfig.excitation) of each training trajectory added to the
+    torque maps' data, per labelled mass; 0 = the paper's data alone (2 PID-tracked
+    trajectories). Needed for the dynamics pathway (see ExcitationConfig)."""
+    sensor_excited_copies: int = 2
+    """Likewise for the sensor maps."""
+    direct_excited_copies: int = 0
+    """Likewise for the direct map (per unlabelled context)."""
+
+    def excited_copies(self, kind: str) -> int:
+        n = {"torque": self.torque_excited_copies, "sensor": self.sensor_excited_copies,
+             "direct": self.direct_excited_copies}[kind]
+        if n < 0:
+            raise ValueError(f"learning.{kind}_excited_copies must be >= 0, got {n}")
+        return int(n)
 
     def m2_for(self, task: str) -> float:
         return self.m2 if self.m2 > 0 else {"ball": 0.03, "dumbbell": 0.06}[task]

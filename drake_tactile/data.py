@@ -22,12 +22,16 @@ marks a complete entry). The name holds a hash of everything that made it
 
 Dataset: :func:`load_dataset` concatenates a context's trajectories (ball: 2 x 5000 =
 10000 points; dumbbell: 2 x 6000 = 12000); :func:`split_alternate` is the paper's split
-(every second point trains, the others test).
+(every second point trains, the others test). Beyond the paper, a dataset may add
+``copies`` excited copies of each trajectory (:func:`trial_trajectory`,
+``config.ExcitationConfig``): the same PID recording on the path plus a small smooth
+multisine, so that the acceleration varies independently of (q, v).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import multiprocessing
 import os
@@ -45,6 +49,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from drake_tactile.config import (
     DataConfig,
+    ExcitationConfig,
     PidConfig,
     SceneConfig,
     TrajectoryConfig,
@@ -60,6 +65,7 @@ from drake_tactile.trajectories import (
     JointTrajectory,
     add_desired_state_source,
     arm_kinematics,
+    excited_trajectory,
     joint_trajectory,
     parse_trajectory,
     training_trajectories,
@@ -102,22 +108,26 @@ def check_mass(mass) -> float:
     return m
 
 
-def trial_key(task: str, mass: float, trajectory: float, configs: CollectionConfigs) -> str:
-    """Hash of everything that determines a trial's data (``workers`` excluded)."""
-    data = dataclasses.replace(configs.data, workers=0)
+def trial_key(task: str, mass: float, trajectory: float, configs: CollectionConfigs, copy: int = 0) -> str:
+    """Hash of everything that determines a trial's data (``workers`` excluded; the
+    excitation signal only for an excited copy, ``copy`` >= 1)."""
+    data = dataclasses.replace(configs.data, workers=0, excitation=ExcitationConfig())
     extra = f"v{FORMAT_VERSION} {task} m={mass!r} traj={trajectory!r}"
+    if copy:
+        extra += f" excited copy {copy}: {dump_config(configs.data.excitation)}"
     return config_hash(configs.scene(task), configs.trajectory, configs.pid, data, length=12) + "_" + \
-        config_hash_text(extra)
+        hashlib.sha256(extra.encode()).hexdigest()[:8]
 
 
-def config_hash_text(text: str) -> str:
-    import hashlib
+def trial_name(task: str, mass: float, trajectory: float, configs: CollectionConfigs, copy: int = 0) -> str:
+    tag = f"_x{copy}" if copy else ""
+    return f"{task}_m{mass:.4f}_traj{trajectory:g}{tag}_{trial_key(task, mass, trajectory, configs, copy)}"
 
-    return hashlib.sha256(text.encode()).hexdigest()[:8]
 
-
-def trial_name(task: str, mass: float, trajectory: float, configs: CollectionConfigs) -> str:
-    return f"{task}_m{mass:.4f}_traj{trajectory:g}_{trial_key(task, mass, trajectory, configs)}"
+def trial_trajectory(task: str, trajectory: float, configs: CollectionConfigs, copy: int = 0) -> JointTrajectory:
+    """The joint trajectory of a trial: the task's own (``copy`` 0) or its excited copy."""
+    jt = joint_trajectory(task, trajectory, configs.trajectory)
+    return jt if copy == 0 else excited_trajectory(jt, configs.data.excitation, copy)
 
 
 # --------------------------------------------------------------------------- diagram
@@ -304,9 +314,9 @@ def load_trial(path) -> tuple[dict, dict]:
 def _collect_one(job) -> tuple[str, float, dict]:
     """Worker: record one (task, mass, trajectory) trial and write it. Returns (path, wall
     time, tracking errors)."""
-    task, mass, trajectory, configs, path = job
+    task, mass, trajectory, copy, configs, path = job
     t0 = time.perf_counter()
-    jt = joint_trajectory(task, trajectory, configs.trajectory)
+    jt = trial_trajectory(task, trajectory, configs, copy)
     rig = build_collection_rig(task, jt, configs)
     n_steps = jt.n_steps if configs.data.max_steps <= 0 else min(jt.n_steps, configs.data.max_steps)
     arrays = record_trial(rig, mass, n_steps)
@@ -316,8 +326,9 @@ def _collect_one(job) -> tuple[str, float, dict]:
         "mass": mass,
         "mass_set": float(arrays["mass"][0]),
         "trajectory": trajectory,
+        "excitation_copy": int(copy),
         "n_samples": int(n_steps),
-        "key": trial_key(task, mass, trajectory, configs),
+        "key": trial_key(task, mass, trajectory, configs, copy),
         "format_version": FORMAT_VERSION,
         "drake_version": _drake_version(),
         "git_commit": _git_commit(),
@@ -357,11 +368,13 @@ def collect(
     trajectories=None,
     configs: CollectionConfigs | None = None,
     *,
+    copies: int = 0,
     cache_dir=None,
     progress: bool = True,
 ) -> list[Path]:
-    """Records (or finds in the cache) one file per (mass context, trajectory); returns the
-    paths ordered mass-major, trajectory-minor.
+    """Records (or finds in the cache) one file per (mass context, trajectory, copy); returns
+    the paths ordered mass-major, then trajectory, then copy (0 = the trajectory itself,
+    1..``copies`` its excited copies, :func:`trial_trajectory`).
 
     ``trajectories`` default to the task's two training trajectories. Uncached trials run in
     up to ``configs.data.workers`` processes; each trajectory's workspace is checked (reach,
@@ -372,6 +385,8 @@ def collect(
     masses = [check_mass(m) for m in masses]
     if not masses:
         raise ValueError("no masses given")
+    if copies < 0:
+        raise ValueError(f"copies must be >= 0, got {copies}")
     if trajectories is None:
         trajectories = training_trajectories(task, configs.trajectory)
     trajectories = [parse_trajectory(task, tr, configs.trajectory) for tr in trajectories]
@@ -379,10 +394,11 @@ def collect(
     jobs, paths = [], []
     for m in masses:
         for tr in trajectories:
-            path = cache_dir / (trial_name(task, m, tr, configs) + ".npz")
-            paths.append(path)
-            if not (path.is_file() and path.with_suffix(".json").is_file()):
-                jobs.append((task, m, tr, configs, str(path)))
+            for r in range(copies + 1):
+                path = cache_dir / (trial_name(task, m, tr, configs, r) + ".npz")
+                paths.append(path)
+                if not (path.is_file() and path.with_suffix(".json").is_file()):
+                    jobs.append((task, m, tr, r, configs, str(path)))
     if not jobs:
         if progress:
             _log(f"collect {task}: all {len(paths)} trials cached in {cache_dir}")
@@ -425,8 +441,18 @@ class Dataset:
     masses: list[float]
     trajectories: list[float]
     contexts: list[dict]
-    """contexts[i]: the arrays (:data:`ARRAYS`) of masses[i], trajectories concatenated."""
+    """contexts[i]: the arrays (:data:`ARRAYS`) of masses[i], its trials concatenated."""
     paths: list[Path]
+    """Trial files, mass-major, then trajectory, then excitation copy."""
+    copies: int = 0
+    """Excited copies per trajectory (0: the paper's data)."""
+    plain: list | None = None
+    """plain[i]: bool mask of context i's samples that come from the task's own trajectories
+    (not from an excited copy)."""
+
+    def context_paths(self, i: int) -> list[Path]:
+        n = len(self.trajectories) * (self.copies + 1)
+        return self.paths[i * n:(i + 1) * n]
 
     def x(self, i: int) -> np.ndarray:
         """Regression input (q, v, vdot) of context i, (N, 9)."""
@@ -443,20 +469,22 @@ class Dataset:
 
 
 def load_dataset(task: str, masses, trajectories=None, configs: CollectionConfigs | None = None, *,
-                 cache_dir=None, progress: bool = True) -> Dataset:
-    """Collects (cached) and loads the data of ``masses`` x ``trajectories``."""
+                 copies: int = 0, cache_dir=None, progress: bool = True) -> Dataset:
+    """Collects (cached) and loads the data of ``masses`` x ``trajectories`` x (the
+    trajectory and its ``copies`` excited copies)."""
     configs = configs or CollectionConfigs()
     masses = [check_mass(m) for m in masses]
     if trajectories is None:
         trajectories = training_trajectories(task, configs.trajectory)
     trajectories = [parse_trajectory(task, tr, configs.trajectory) for tr in trajectories]
-    paths = collect(task, masses, trajectories, configs, cache_dir=cache_dir, progress=progress)
-    contexts = []
-    n_tr = len(trajectories)
+    paths = collect(task, masses, trajectories, configs, copies=copies, cache_dir=cache_dir, progress=progress)
+    contexts, plain = [], []
+    per_context = len(trajectories) * (copies + 1)
     for i in range(len(masses)):
-        parts = [load_trial(p)[0] for p in paths[i * n_tr:(i + 1) * n_tr]]
+        parts = [load_trial(p)[0] for p in paths[i * per_context:(i + 1) * per_context]]
         contexts.append({k: np.concatenate([p[k] for p in parts]) for k in ARRAYS})
-    return Dataset(task, masses, trajectories, contexts, paths)
+        plain.append(np.concatenate([np.full(len(p["t"]), j % (copies + 1) == 0) for j, p in enumerate(parts)]))
+    return Dataset(task, masses, trajectories, contexts, paths, copies, plain)
 
 
 def split_alternate(arrays: dict) -> tuple[dict, dict]:

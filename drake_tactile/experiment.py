@@ -117,24 +117,33 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
     models, regression = Models(), {}
     noise_tau = config.control.tau_noise_std**2 + config.control.torque_model_std**2
     noise_s = config.control.sensor_noise_std**2 + config.control.sensor_model_std**2
-    if wanted & {"torque", "sensor"}:
-        ds = load_dataset(config.task, [m1, m2], config.training_trajectories, cc, progress=progress)
-        if "torque" in wanted:
-            models.torque, maps = train_linear_in_mass("torque", ds, "tau", config.learning.torque, m1, m2, noise_tau, progress=progress)
+    datasets = {}
+
+    def dataset(masses, kind):
+        copies = config.learning.excited_copies(kind)
+        key = (tuple(masses), copies)
+        if key not in datasets:
+            datasets[key] = load_dataset(config.task, masses, config.training_trajectories, cc, copies=copies,
+                                         progress=progress)
+        return datasets[key]
+
+    def record(name, tm):
+        regression[name] = {"nmse": tm.nmse_test, "receptive_fields": tm.n_receptive_fields,
+                            "train_seconds": tm.train_seconds}
+        if tm.nmse_plain is not None:
+            regression[name]["nmse_own_trajectories"] = tm.nmse_plain
+
+    for kind, target, noise_var in (("torque", "tau", noise_tau), ("sensor", "s", noise_s)):
+        if kind in wanted:
+            model, maps = train_linear_in_mass(kind, dataset([m1, m2], kind), target, getattr(config.learning, kind),
+                                               m1, m2, noise_var, progress=progress)
+            setattr(models, kind, model)
             for m, tm in zip((m1, m2), maps):
-                regression[f"torque_m{m:g}"] = {"nmse": tm.nmse_test, "receptive_fields": tm.n_receptive_fields,
-                                                "train_seconds": tm.train_seconds}
-        if "sensor" in wanted:
-            models.sensor, maps = train_linear_in_mass("sensor", ds, "s", config.learning.sensor, m1, m2, noise_s, progress=progress)
-            for m, tm in zip((m1, m2), maps):
-                regression[f"sensor_m{m:g}"] = {"nmse": tm.nmse_test, "receptive_fields": tm.n_receptive_fields,
-                                                "train_seconds": tm.train_seconds}
+                record(f"{kind}_m{m:g}", tm)
     if "direct" in wanted:
-        ds = load_dataset(config.task, config.learning.direct_masses, config.training_trajectories, cc, progress=progress)
-        tm = train_direct(ds, config.learning.direct, progress=progress)
+        tm = train_direct(dataset(config.learning.direct_masses, "direct"), config.learning.direct, progress=progress)
         models.direct = tm.model
-        regression["direct"] = {"nmse": tm.nmse_test, "receptive_fields": tm.n_receptive_fields,
-                                "train_seconds": tm.train_seconds}
+        record("direct", tm)
     return models, regression
 
 

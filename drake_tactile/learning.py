@@ -68,6 +68,9 @@ class TrainedMap:
     n_receptive_fields: list[int]
     train_seconds: float
     cached: bool
+    nmse_plain: list[float] | None = None
+    """Held-out nMSE on the samples of the task's own trajectories only (set when the data
+    also hold excited copies; comparable with the paper's figures)."""
 
 
 def _key(kind: str, paths, params: LwprParams, extra: str = "") -> str:
@@ -126,10 +129,16 @@ def train_linear_in_mass(kind: str, dataset: Dataset, target: str, params: LwprP
     maps = []
     for m in (m1, m2):
         i = dataset.masses.index(m)
-        n_tr = len(dataset.trajectories)
-        paths = dataset.paths[i * n_tr:(i + 1) * n_tr]
         X, Y = dataset.x(i), dataset.contexts[i][target]
-        maps.append(train_map(f"{kind}_m{m:g}", X, Y, params, _key(kind, paths, params), model_dir, progress))
+        tm = train_map(f"{kind}_m{m:g}", X, Y, params, _key(kind, dataset.context_paths(i), params), model_dir, progress)
+        if dataset.copies:
+            plain = dataset.plain[i][1::2]
+            y_hat = np.asarray(tm.model.predict(X[1::2][plain])).reshape(-1, Y.shape[1])
+            tm.nmse_plain = nmse(Y[1::2][plain], y_hat).tolist()
+            if progress:
+                print(f"    on the task's own trajectories: held-out nMSE {np.round(tm.nmse_plain, 6).tolist()}",
+                      file=sys.stderr, flush=True)
+        maps.append(tm)
     model = LinearInMassModel(maps[0].model, maps[1].model, m1, m2, noise_var=noise_var)
     return model, maps
 
@@ -141,4 +150,9 @@ def train_direct(dataset: Dataset, params: LwprParams, model_dir: Path = DEFAULT
     X_train, Y_train = (np.vstack([h[0][k] for h in halves]) for k in ("X", "Y"))
     X_test, Y_test = (np.vstack([h[1][k] for h in halves]) for k in ("X", "Y"))
     key = _key("direct", dataset.paths, params)
-    return _train_map("direct", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress)
+    tm = _train_map("direct", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress)
+    if dataset.copies:
+        plain = np.concatenate([dataset.plain[i][1::2] for i in range(len(dataset.masses))])
+        y_hat = np.asarray(tm.model.predict(X_test[plain])).reshape(-1, Y_test.shape[1])
+        tm.nmse_plain = nmse(Y_test[plain], y_hat).tolist()
+    return tm

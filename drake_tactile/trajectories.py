@@ -41,7 +41,7 @@ from pydrake.systems.primitives import Demultiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_tactile.scene import check_task  # noqa: F401  (re-exported)
-from drake_tactile.config import SceneConfig, TrajectoryConfig, dump_config
+from drake_tactile.config import ExcitationConfig, SceneConfig, TrajectoryConfig, dump_config
 
 TRAJECTORY_ALIASES = {
     "ball": {"small": 0.9, "medium": 0.95, "big": 1.0},
@@ -331,6 +331,8 @@ class JointTrajectory:
     """(N+1,) hand position error of each IK solution [m]."""
     traj: PiecewisePolynomial
     """Cubic spline of q with continuous second derivatives, zero end velocities."""
+    excitation_copy: int = 0
+    """0: the task's trajectory; r >= 1: its r-th excited copy (:func:`excited_trajectory`)."""
 
     @property
     def duration(self) -> float:
@@ -374,6 +376,46 @@ def joint_trajectory(task: str, name, config: TrajectoryConfig | None = None) ->
     if key not in _JT_CACHE:
         _JT_CACHE[key] = _joint_trajectory(task, value, config)
     return _JT_CACHE[key]
+
+
+def excitation_offsets(t: np.ndarray, excitation: ExcitationConfig, copy: int, name: float,
+                       n_joints: int = 3) -> np.ndarray:
+    """The joint offsets (len(t), n_joints) [rad] of excited copy ``copy`` (>= 1) of
+    trajectory ``name`` (ExcitationConfig: a faded multisine per joint, seeded phases)."""
+    if copy < 1:
+        raise ValueError(f"an excited copy index is >= 1, got {copy}")
+    e = excitation
+    freqs = np.asarray(e.freqs_hz, dtype=float)
+    if freqs.size == 0 or np.any(freqs <= 0) or not np.isfinite(e.acc) or e.acc < 0 or e.ramp_s <= 0:
+        raise ValueError("excitation needs positive freqs_hz, acc >= 0 and ramp_s > 0")
+    t = np.asarray(t, dtype=float)
+    rng = np.random.default_rng([int(e.seed), int(copy), int(round(float(name) * 1e6))])
+    ramp = np.clip(np.minimum(t - t[0], t[-1] - t) / e.ramp_s, 0.0, 1.0)
+    window = np.sin(0.5 * np.pi * ramp) ** 2
+    out = np.zeros((t.size, n_joints))
+    for j in range(n_joints):
+        for f in freqs * (1.0 + e.joint_spread * j):
+            w = 2.0 * np.pi * f
+            out[:, j] += e.acc / w**2 * np.sin(w * t + rng.uniform(0.0, 2.0 * np.pi))
+    return window[:, None] * out
+
+
+def excited_trajectory(jt: JointTrajectory, excitation: ExcitationConfig, copy: int) -> JointTrajectory:
+    """Copy ``copy`` (>= 1) of ``jt`` with :func:`excitation_offsets` added to its joint
+    samples, re-splined; its hand path is the forward kinematics of the new joint samples
+    (velocity and acceleration by finite differences). Starts and ends at rest like ``jt``."""
+    if jt.excitation_copy != 0:
+        raise ValueError("excite the task's own trajectory, not an excited copy")
+    t = jt.path.t
+    q = jt.q + excitation_offsets(t, excitation, copy, jt.path.name, jt.q.shape[1])
+    zero = np.zeros((q.shape[1], 1))
+    traj = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(t, q.T, zero, zero)
+    kin = arm_kinematics(jt.path.task)
+    p = np.array([kin.position(qk) for qk in q])
+    v = np.gradient(p, t, axis=0)
+    a = np.gradient(v, t, axis=0)
+    path = HandPath(task=jt.path.task, name=jt.path.name, t=t, p=p, v=v, a=a, path_rate=jt.path.path_rate)
+    return JointTrajectory(path=path, q=q, ik_error=np.zeros_like(jt.ik_error), traj=traj, excitation_copy=int(copy))
 
 
 def add_desired_state_source(builder: DiagramBuilder, traj: PiecewisePolynomial, name: str = "desired"):

@@ -85,3 +85,29 @@ def test_dumbbell_short(tmp_path):
 def test_full_ball_context_has_10000_points(tmp_path):
     ds = load_dataset("ball", [0.005], None, CollectionConfigs(), cache_dir=tmp_path, progress=False)
     assert ds.contexts[0]["q"].shape == (10000, 3)
+
+
+def test_trial_keys_of_plain_and_excited_copies():
+    from drake_tactile.config import ExcitationConfig
+    from drake_tactile.data import trial_key, trial_name
+
+    other = CollectionConfigs(data=DataConfig(max_steps=400, workers=1, excitation=ExcitationConfig(acc=3.0)))
+    # a plain trial does not depend on the excitation signal; an excited copy does
+    assert trial_key("ball", 0.005, 1.0, SHORT) == trial_key("ball", 0.005, 1.0, other)
+    assert trial_key("ball", 0.005, 1.0, SHORT, 1) != trial_key("ball", 0.005, 1.0, other, 1)
+    assert trial_key("ball", 0.005, 1.0, SHORT, 1) != trial_key("ball", 0.005, 1.0, SHORT, 2)
+    assert "_x2_" in trial_name("ball", 0.005, 1.0, SHORT, 2) and "_x" not in trial_name("ball", 0.005, 1.0, SHORT)
+
+
+def test_dataset_with_excited_copies(short_ball):
+    cache, paths, _ = short_ball
+    ds = load_dataset("ball", [0.005], [1.0], SHORT, copies=1, cache_dir=cache, progress=False)
+    assert ds.paths[0] == paths[0] and len(ds.context_paths(0)) == 2  # the plain trial is reused
+    c = ds.contexts[0]
+    assert c["q"].shape == (800, 3) and ds.plain[0].tolist() == [True] * 400 + [False] * 400
+    plain, excited = c["vdot"][:400], c["vdot"][400:]
+    assert np.std(excited - plain) > 0.1  # the copy's acceleration differs from the plain run's
+    meta = load_trial(ds.paths[1])[1]
+    assert meta["excitation_copy"] == 1
+    with pytest.raises(ValueError, match="copies"):
+        collect("ball", [0.005], [1.0], SHORT, copies=-1, cache_dir=cache)

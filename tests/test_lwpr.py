@@ -166,7 +166,10 @@ def test_predict_one_multi_output_shape():
 def test_jacobian_matches_finite_differences(kw):
     X, y, Xt, _ = cross2d_data(4000, seed=19)
     Y = np.c_[y, X[:, 0] * y]
-    m = LWPR(**dict(EXAMPLE, **kw), norm_in=[2.0, 0.5], norm_out=[1.0, 4.0]).fit(X, Y)
+    # Seeded: the prediction skips receptive fields with w < cutoff, a jump of ~cutoff x the
+    # local model's value; with an unseeded shuffle about 1 fit in 300 put a query point
+    # within the 1e-6 step of such a jump and the central difference saw it (measured).
+    m = LWPR(**dict(EXAMPLE, **kw), norm_in=[2.0, 0.5], norm_out=[1.0, 4.0], random_state=3).fit(X, Y)
     Xq = np.random.default_rng(0).uniform(-0.8, 0.8, (20, 2))
     Yq, J = m.predict_J(Xq)
     assert J.shape == (20, 2, 2)

@@ -87,3 +87,50 @@ def test_out_of_workspace_rejected_with_reason():
         joint_trajectory("ball", 2.5)
     with pytest.raises(WorkspaceError, match="from the shoulder"):
         joint_trajectory("dumbbell", 1.5)
+
+
+def test_excitation_offsets_amplitude_rest_and_seed():
+    from drake_tactile.config import ExcitationConfig
+    from drake_tactile.trajectories import excitation_offsets
+
+    t = np.arange(6001) * 1e-3
+    one = ExcitationConfig(acc=2.0, freqs_hz=[5.0], joint_spread=0.0, ramp_s=0.3, seed=4)
+    d = excitation_offsets(t, one, copy=1, name=1.0)
+    w = 2 * np.pi * 5.0
+    mid = (t > 0.35) & (t < 5.65)  # full window: one sine of amplitude acc / w^2 per joint
+    acc = np.gradient(np.gradient(d, t, axis=0), t, axis=0)
+    np.testing.assert_allclose(np.abs(d[mid]).max(axis=0), 2.0 / w**2, rtol=1e-3)
+    np.testing.assert_allclose(np.abs(acc[mid]).max(axis=0), 2.0, rtol=2e-3)
+    vel = np.gradient(d, t, axis=0)
+    assert np.abs(d[[0, -1]]).max() < 1e-15 and np.abs(vel[[0, -1]]).max() < 1e-3 * 2.0 / w
+    np.testing.assert_array_equal(d, excitation_offsets(t, one, copy=1, name=1.0))  # seeded
+    assert not np.allclose(d, excitation_offsets(t, one, copy=2, name=1.0))       # copies differ
+    assert not np.allclose(d[:, 0], d[:, 1])                                       # joints differ (phases)
+    with pytest.raises(ValueError, match=">= 1"):
+        excitation_offsets(t, one, copy=0, name=1.0)
+    with pytest.raises(ValueError, match="freqs_hz"):
+        excitation_offsets(t, ExcitationConfig(freqs_hz=[]), copy=1, name=1.0)
+
+
+def test_excited_trajectory_rests_at_ends_and_stays_near_the_path():
+    from drake_tactile.config import ExcitationConfig
+    from drake_tactile.trajectories import excited_trajectory
+
+    jt = joint_trajectory("ball", 0.9)
+    e = ExcitationConfig()
+    ex = excited_trajectory(jt, e, 1)
+    assert ex.excitation_copy == 1 and ex.n_steps == jt.n_steps
+    bound = sum(e.acc / (2 * np.pi * f) ** 2 for f in e.freqs_hz)  # |offset| <= sum of amplitudes (joint 0)
+    assert 0.3 * bound < np.abs(ex.q - jt.q).max() <= bound * 1.0000001
+    for t in (0.0, ex.duration):
+        np.testing.assert_allclose(ex.desired(t)[3:6], 0.0, atol=1e-12)
+    np.testing.assert_allclose(ex.q[0], jt.q[0], atol=1e-15)
+    kin = arm_kinematics("ball")
+    np.testing.assert_allclose(ex.path.p[1234], kin.position(ex.q[1234]), atol=1e-12)
+    # the desired acceleration now varies off the task's own: several rad/s^2
+    k = np.arange(500, 4500, 7)
+    a0 = np.array([jt.desired(i * 1e-3)[6:] for i in k])
+    a1 = np.array([ex.desired(i * 1e-3)[6:] for i in k])
+    assert np.all(np.std(a1 - a0, axis=0) > 1.5)
+    with pytest.raises(ValueError, match="excited copy"):
+        excited_trajectory(ex, e, 2)
