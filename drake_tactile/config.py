@@ -72,12 +72,39 @@ def config_hash(*configs, length: int = 16) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:length]
 
 
+def apply_override(config, assignment: str) -> None:
+    """``"a.b.c=value"``: sets a (nested) dataclass field of ``config`` in place; the value
+    is parsed as YAML and must have the field's type (an int for a float is accepted).
+    An unknown key or a wrong type is a ``ValueError`` naming it."""
+    import yaml
+
+    if "=" not in assignment:
+        raise ValueError(f"expected key=value, got {assignment!r}")
+    key, text = assignment.split("=", 1)
+    value = yaml.safe_load(text)
+    obj = config
+    parts = key.strip().split(".")
+    for name in parts[:-1]:
+        if not dataclasses.is_dataclass(obj) or not hasattr(obj, name):
+            raise ValueError(f"unknown config key {key!r} (no field {name!r})")
+        obj = getattr(obj, name)
+    leaf = parts[-1]
+    if not dataclasses.is_dataclass(obj) or leaf not in {f.name for f in dataclasses.fields(obj)}:
+        raise ValueError(f"unknown config key {key!r} (no field {leaf!r})")
+    old = getattr(obj, leaf)
+    if isinstance(old, float) and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if old is not None and not isinstance(value, type(old)) and not (isinstance(old, list) and isinstance(value, list)):
+        raise ValueError(f"{key}: expected {type(old).__name__}, got {value!r}")
+    setattr(obj, leaf, value)
+
+
 def replace(config: C, **changes) -> C:
     """``dataclasses.replace`` re-exported for convenience."""
     return dataclasses.replace(config, **changes)
 
 
-__all__ = ["TASKS", "SceneConfig", "load_config", "dump_config", "config_hash", "replace", "field"]
+__all__ = ["TASKS", "SceneConfig", "load_config", "dump_config", "config_hash", "apply_override", "replace", "field"]
 
 
 # ---------------------------------------------------------------------------------------

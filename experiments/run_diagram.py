@@ -20,33 +20,10 @@ from pathlib import Path
 
 import yaml
 
-from drake_tactile.config import TASKS, ExperimentConfig, load_config
+from drake_tactile.config import TASKS, ExperimentConfig, apply_override, load_config
 from drake_tactile.experiment import run_experiment, summary_table
 
 REPO = Path(__file__).resolve().parent.parent
-
-
-def apply_set(config, assignment: str):
-    """``a.b.c=value``: sets a (nested) dataclass field; the value is parsed as YAML."""
-    if "=" not in assignment:
-        raise SystemExit(f"--set expects key=value, got {assignment!r}")
-    key, text = assignment.split("=", 1)
-    value = yaml.safe_load(text)
-    obj = config
-    parts = key.strip().split(".")
-    for name in parts[:-1]:
-        if not dataclasses.is_dataclass(obj) or not hasattr(obj, name):
-            raise SystemExit(f"--set: unknown config key {key!r} (no field {name!r})")
-        obj = getattr(obj, name)
-    leaf = parts[-1]
-    if not dataclasses.is_dataclass(obj) or leaf not in {f.name for f in dataclasses.fields(obj)}:
-        raise SystemExit(f"--set: unknown config key {key!r} (no field {leaf!r})")
-    old = getattr(obj, leaf)
-    if isinstance(old, float) and isinstance(value, int):
-        value = float(value)
-    if old is not None and not isinstance(value, type(old)) and not (isinstance(old, list) and isinstance(value, list)):
-        raise SystemExit(f"--set {key}: expected {type(old).__name__}, got {value!r}")
-    setattr(obj, leaf, value)
 
 
 def main(argv=None) -> int:
@@ -72,7 +49,10 @@ def main(argv=None) -> int:
         for params in (config.learning.torque, config.learning.sensor, config.learning.direct):
             params.n_epochs = 1
     for assignment in args.set:
-        apply_set(config, assignment)
+        try:
+            apply_override(config, assignment)
+        except ValueError as err:
+            raise SystemExit(f"--set: {err}") from None
     if args.strategies:
         config.strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
     if args.trials is not None:

@@ -1,0 +1,61 @@
+#!/usr/bin/env python3
+"""Checks the learned maps against Drake's physics (drake_tactile.map_checks).
+
+    python experiments/inspect_maps.py --task ball [--set learning.torque_excited_copies=0]
+
+Prints, per labelled torque map and test trajectory, the learned d tau_j / d vdot_j over
+the true one (median, min, max over 24 points), and for the direct map the learned
+d tau / d s_i over the pads' static physics. Models come from the cache (trained if
+missing, like run_diagram.py). The last line is one JSON object.
+"""
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from drake_tactile.config import ExperimentConfig, apply_override
+from drake_tactile.data import load_dataset
+from drake_tactile.experiment import collection_configs, prepare_models, resolve
+from drake_tactile.map_checks import inertia_identification, sensor_gain_check
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", default="ball", choices=["ball", "dumbbell"])
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override (repeatable)")
+    p.add_argument("--no-direct", action="store_true", help="skip the direct map's sensor-gain check")
+    args = p.parse_args()
+    cfg = ExperimentConfig(task=args.task)
+    for assignment in args.set:
+        try:
+            apply_override(cfg, assignment)
+        except ValueError as err:
+            raise SystemExit(f"--set: {err}") from None
+    cfg.strategies = ["dynamics"] + ([] if args.no_direct else ["direct"])
+    cfg = resolve(cfg)
+    models, _ = prepare_models(cfg)
+    out = {"task": cfg.task, "inertia_ratio": {}, "sensor_gain_ratio": {}}
+    m1, m2 = cfg.learning.m1, cfg.learning.m2_for(cfg.task)
+    for m, reg in ((m1, models.torque.reg1), (m2, models.torque.reg2)):
+        for tr in cfg.test_trajectories:
+            r = inertia_identification(cfg, reg, m, tr)
+            med, lo, hi = np.median(r, 0), r.min(0), r.max(0)
+            out["inertia_ratio"][f"m{m:g}_traj{tr:g}"] = {"median": med.tolist(), "min": lo.tolist(), "max": hi.tolist()}
+            print(f"torque map m={m:g}, trajectory {tr:g}: learned/true d tau/d vdot per joint, median "
+                  f"{np.round(med, 3).tolist()} (min {np.round(lo, 3).tolist()}, max {np.round(hi, 3).tolist()})",
+                  file=sys.stderr)
+    if not args.no_direct:
+        for tr in cfg.training_trajectories:
+            ds = load_dataset(cfg.task, [0.03], [tr], collection_configs(cfg), progress=False)
+            r = sensor_gain_check(cfg, models.direct, ds.contexts[0]["s"], tr)
+            out["sensor_gain_ratio"][f"traj{tr:g}"] = {"median": np.median(r, 0).tolist(), "min": r.min(0).tolist(),
+                                                       "max": r.max(0).tolist()}
+            print(f"direct map, trajectory {tr:g}: learned/physical d tau/d s per pad, median "
+                  f"{np.round(np.median(r, 0), 2).tolist()}", file=sys.stderr)
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

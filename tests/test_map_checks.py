@@ -1,0 +1,57 @@
+"""map_checks: the learned-vs-true inertia ratio is 1 for a map with the true inertia."""
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import DiagramBuilder
+
+from drake_tactile.config import ExperimentConfig, apply_override
+from drake_tactile.experiment import resolve
+from drake_tactile.map_checks import inertia_identification
+from drake_tactile.scene import build_scene, set_object_mass, settled_state
+from drake_tactile.trajectories import joint_trajectory
+
+
+class MassMatrixMap:
+    """A stand-in regressor whose d tau / d vdot is the arm block of Drake's mass matrix
+    (CalcMassMatrix with the object at ``mass``; the pads and the object mount at rest
+    relative to the hand), times ``scale``."""
+
+    def __init__(self, config, mass, scale):
+        self.scene = build_scene(DiagramBuilder(), config.scene)
+        self.ctx = self.scene.plant.CreateDefaultContext()
+        set_object_mass(self.scene, self.ctx, mass)
+        self.state = settled_state(config.scene, joint_trajectory("ball", 1.0).q0(), mass)
+        self.v = [j.velocity_start() for j in self.scene.arm_joints]
+        self.q = [j.position_start() for j in self.scene.arm_joints]
+        self.scale = scale
+
+    def predict_J(self, x):
+        s = self.state.copy()
+        s[self.q] = x[:3]
+        self.scene.plant.SetPositionsAndVelocities(self.ctx, s)
+        M = self.scene.plant.CalcMassMatrix(self.ctx)[np.ix_(self.v, self.v)]
+        J = np.zeros((3, 9))
+        J[:, 6:9] = self.scale * M
+        return np.zeros(3), J
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.25])
+def test_inertia_ratio_of_the_true_mass_matrix(scale):
+    cfg = resolve(ExperimentConfig(task="ball"))
+    r = inertia_identification(cfg, MassMatrixMap(cfg, 0.03, scale), 0.03, 1.0, n_points=5)
+    np.testing.assert_allclose(r, scale, rtol=1e-9)
+
+
+def test_apply_override():
+    cfg = ExperimentConfig()
+    apply_override(cfg, "learning.torque.init_D=30")
+    apply_override(cfg, "learning.torque_excited_copies=0")
+    apply_override(cfg, "data.excitation.freqs_hz=[3, 4]")
+    assert cfg.learning.torque.init_D == 30.0 and isinstance(cfg.learning.torque.init_D, float)
+    assert cfg.learning.torque_excited_copies == 0 and cfg.data.excitation.freqs_hz == [3, 4]
+    with pytest.raises(ValueError, match="no field 'nope'"):
+        apply_override(cfg, "learning.nope=1")
+    with pytest.raises(ValueError, match="expected int"):
+        apply_override(cfg, "trials=many")
+    with pytest.raises(ValueError, match="key=value"):
+        apply_override(cfg, "trials")
