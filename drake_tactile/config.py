@@ -342,8 +342,8 @@ class LearningConfig:
     """Heavier labelled mass; < 0: the task's paper value (ball 0.03, dumbbell 0.06)."""
     direct_masses: list[float] = field(default_factory=lambda: [round(0.005 * k, 3) for k in range(1, 13)])
     """The direct map's unlabelled contexts (paper: 0.005 ... 0.06 in steps of 0.005)."""
-    torque: LwprParams = field(default_factory=lambda: LwprParams(init_D_acc=30.0))
-    sensor: LwprParams = field(default_factory=lambda: LwprParams(init_D_acc=30.0))
+    torque: LwprParams = field(default_factory=lambda: LwprParams(init_D_acc=30.0, n_epochs=10))
+    sensor: LwprParams = field(default_factory=lambda: LwprParams(init_D_acc=30.0, n_epochs=10))
     direct: LwprParams = field(default_factory=LwprParams)
     torque_excited_copies: int = 2
     """Excited copies (DataConfig.excitation) of each training trajectory added to the
