@@ -52,6 +52,7 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from drake_tactile.lwpr import LWPR  # noqa: E402
+from drake_tactile.lwpr.datasets import cross2d
 
 # Presets.  The arm14 ones use the library defaults (init_alpha=50, w_gen=0.1)
 # except what the name says (the spec does not record the reference's exact preset
@@ -88,19 +89,9 @@ REFERENCE = {  # LWPR_SPEC.md §7 (C library, this VM)
 
 
 # ----------------------------------------------------------------------------- data
-def cross2d_fn(X):
-    x1, x2 = X[:, 0], X[:, 1]
-    return np.maximum.reduce([np.exp(-10 * x1 ** 2), np.exp(-50 * x2 ** 2),
-                              1.25 * np.exp(-5 * (x1 ** 2 + x2 ** 2))])
-
-
 def make_cross2d(n_train=20000, seed=0):
-    rng = np.random.default_rng(seed)
-    X = rng.uniform(-1, 1, (n_train, 2))
-    y = cross2d_fn(X) + rng.normal(0, 0.1, n_train)
-    g = np.linspace(-1, 1, 41)
-    Xt = np.array(np.meshgrid(g, g)).reshape(2, -1).T
-    return X, y[:, None], Xt, cross2d_fn(Xt)[:, None]
+    X, y, Xt, yt = cross2d(n_train, seed)
+    return X, y[:, None], Xt, yt[:, None]
 
 
 def _rot_z(a):

@@ -5,21 +5,10 @@ import numpy as np
 import pytest
 
 from drake_tactile.lwpr import LWPR, NotFittedError
+from drake_tactile.lwpr.datasets import cross2d, cross2d_fn
 
 
-def cross2d_fn(X):
-    x1, x2 = X[:, 0], X[:, 1]
-    return np.maximum.reduce([np.exp(-10 * x1 ** 2), np.exp(-50 * x2 ** 2),
-                              1.25 * np.exp(-5 * (x1 ** 2 + x2 ** 2))])
-
-
-def cross2d_data(n=20000, seed=0):
-    rng = np.random.default_rng(seed)
-    X = rng.uniform(-1, 1, (n, 2))
-    y = cross2d_fn(X) + rng.normal(0, 0.1, n)
-    g = np.linspace(-1, 1, 41)
-    Xt = np.array(np.meshgrid(g, g)).reshape(2, -1).T
-    return X, y, Xt, cross2d_fn(Xt)
+cross2d_data = cross2d  # (X, y, X_test, y_test)
 
 
 EXAMPLE = dict(init_D=50.0, init_alpha=250.0, w_gen=0.2)
