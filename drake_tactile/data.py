@@ -56,9 +56,9 @@ from drake_tactile.config import (
     config_hash,
     dump_config,
 )
-from drake_tactile.pid import add_pid, hold_torque, set_pid_integral
-from drake_tactile.scene import Scene, build_scene, check_task, set_object_mass, settle
-from drake_tactile.simulation import run_trial
+from drake_tactile.pid import add_pid, set_pid_integral
+from drake_tactile.scene import Scene, build_scene, check_task
+from drake_tactile.simulation import reset_to_rest, run_trial
 from drake_tactile.systems.step_measurement import StepMeasurement
 from drake_tactile.systems.tactile import TactileSensor
 from drake_tactile.trajectories import (
@@ -191,21 +191,11 @@ def initialize_trial(rig: CollectionRig, mass: float) -> np.ndarray:
     """Sets the rig's context for a trial at ``mass``: pads and object at rest with the arm
     still at the trajectory's start pose, the PID integral holding it against gravity, the
     step measurement latched at that state. Returns the hold torque."""
-    sim = rig.simulator
-    context = sim.get_mutable_context()
-    rig.diagram.SetDefaultContext(context)
-    context.SetTime(0.0)
-    scene = rig.scene
-    plant_context = scene.plant.GetMyMutableContextFromRoot(context)
-    set_object_mass(scene, plant_context, check_mass(mass))
     q0 = rig.jt.q0()
-    settle(scene, plant_context, q0)
-    tau_hold = hold_torque(scene, plant_context)
+    context, _, tau_hold = reset_to_rest(rig.simulator, rig.scene, q0, check_mass(mass), rig.loggers.values())
     set_pid_integral(rig.pid, rig.pid.GetMyMutableContextFromRoot(context), tau_hold)
     rig.measurement.initialize(rig.measurement.GetMyMutableContextFromRoot(context), q0, np.zeros(3), tau_hold)
-    for logger in rig.loggers.values():
-        logger.FindMutableLog(context).Clear()
-    sim.Initialize()
+    rig.simulator.Initialize()
     return tau_hold
 
 

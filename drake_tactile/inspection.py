@@ -23,7 +23,6 @@ zero velocity and acceleration), tracked by Drake's
 PidController (gains in :class:`InspectionConfig`); the peak hand acceleration is reported.
 """
 
-import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -35,7 +34,9 @@ from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_tactile.config import SceneConfig
-from drake_tactile.scene import Scene, build_scene, set_object_mass, settle, settled_state
+from drake_tactile.pid import set_pid_integral
+from drake_tactile.scene import Scene, build_scene, set_object_mass, settled_state
+from drake_tactile.simulation import reset_to_rest
 from drake_tactile.systems.tactile import TactileSensor
 
 GRAVITY = 9.81
@@ -107,18 +108,8 @@ def _build_rig(scene_config: SceneConfig, icfg: InspectionConfig) -> _Rig:
 
 def _start(rig: _Rig, mass: float, q0) -> None:
     """Resets the rig to rest at q0 with ``mass``, PID integral holding against gravity."""
-    scene, plant = rig.scene, rig.scene.plant
-    context = rig.simulator.get_mutable_context()
-    rig.diagram.SetDefaultContext(context)
-    context.SetTime(0.0)
-    plant_context = plant.GetMyMutableContextFromRoot(context)
-    set_object_mass(scene, plant_context, mass)
-    settle(scene, plant_context, q0)
-    tau_g = -plant.CalcGravityGeneralizedForces(plant_context)
-    tau_arm = plant.GetVelocitiesFromArray(scene.arm, tau_g)
-    rig.pid.GetMyMutableContextFromRoot(context).get_mutable_continuous_state_vector().SetFromVector(
-        tau_arm / rig.pid.get_Ki_vector()
-    )
+    context, _, tau_hold = reset_to_rest(rig.simulator, rig.scene, q0, mass)
+    set_pid_integral(rig.pid, rig.pid.GetMyMutableContextFromRoot(context), tau_hold)
     rig.simulator.Initialize()
 
 

@@ -31,7 +31,6 @@ Mass: ``set_object_mass`` is the only place a parameter changes; a mass below
 from __future__ import annotations
 
 import dataclasses
-import functools
 from dataclasses import dataclass
 from pathlib import Path
 

@@ -17,7 +17,8 @@ from typing import Callable
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from drake_tactile.scene import Scene, set_object_mass
+from drake_tactile.pid import hold_torque
+from drake_tactile.scene import Scene, set_object_mass, settle
 
 MassSchedule = Callable[[int, float], float]
 """mass_fn(k, t_k) -> the object mass during control step k."""
@@ -68,3 +69,21 @@ def run_trial(
         if on_chunk is not None:
             on_chunk(k)
     return masses
+
+
+def reset_to_rest(simulator: Simulator, scene: Scene, q0, mass: float, loggers=()):
+    """The common start of every trial: the root context back to its defaults at t = 0,
+    the object at ``mass`` (:func:`~drake_tactile.scene.set_object_mass`), the arm still at
+    ``q0`` with pads, object (and a dumbbell's hinge) settled, the ``loggers``' logs cleared.
+
+    Returns (root context, plant context, the arm torque holding it against gravity). The
+    caller sets its controllers' states and then calls ``simulator.Initialize()``."""
+    context = simulator.get_mutable_context()
+    simulator.get_system().SetDefaultContext(context)
+    context.SetTime(0.0)
+    plant_context = scene.plant.GetMyMutableContextFromRoot(context)
+    set_object_mass(scene, plant_context, mass)
+    settle(scene, plant_context, q0)
+    for logger in loggers:
+        logger.FindMutableLog(context).Clear()
+    return context, plant_context, hold_torque(scene, plant_context)

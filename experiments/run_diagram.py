@@ -13,12 +13,10 @@ value parsed as YAML).
 """
 
 import argparse
-import dataclasses
 import sys
 import time
 from pathlib import Path
 
-import yaml
 
 from drake_tactile.config import TASKS, ExperimentConfig, apply_override, load_config
 from drake_tactile.experiment import run_experiment, summary_table

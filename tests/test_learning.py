@@ -1,7 +1,6 @@
 """learning.py: nMSE, per-input LWPR widths, and the on-disk model cache."""
 
 import numpy as np
-import pytest
 
 from drake_tactile.config import LwprParams
 from drake_tactile.learning import make_lwpr, nmse, train_map
