@@ -93,7 +93,8 @@ class TestRig:
     """VectorLogSinks: ``state`` (plant), ``tau`` (applied), ``x_desired``, ``s``,
     and ``mass_hat``/``mass_var`` for the estimating strategies."""
     composite: object
-    measurement: StepMeasurement
+    measurement: StepMeasurement | None
+    """The step measurement (estimating strategies only: nothing else reads it)."""
     kalman: KalmanMassEstimator | None = None
 
 
@@ -142,12 +143,15 @@ def build_test_rig(
     builder.Connect(desired_qv.get_output_port(), composite.desired_state)
     builder.Connect(composite.output, plant.get_actuation_input_port(scene.arm))
 
-    meas = builder.AddNamedSystem(
-        "step_measurement",
-        StepMeasurement(n_joints=n, time_step=dt, tau_noise_std=control.tau_noise_std, seed=seed, n_steps_max=n_steps + 10),
-    )
-    builder.Connect(plant.get_state_output_port(scene.arm), meas.GetInputPort("state"))
-    builder.Connect(composite.output, meas.GetInputPort("tau"))
+    meas = None
+    if strategy in ESTIMATING:
+        meas = builder.AddNamedSystem(
+            "step_measurement",
+            StepMeasurement(n_joints=n, time_step=dt, tau_noise_std=control.tau_noise_std, seed=seed,
+                            n_steps_max=n_steps + 10),
+        )
+        builder.Connect(plant.get_state_output_port(scene.arm), meas.GetInputPort("state"))
+        builder.Connect(composite.output, meas.GetInputPort("tau"))
     tactile = builder.AddNamedSystem(
         "tactile",
         TactileSensor(scene.pad_rest, scene.pad_state_indices(), noise_std=control.sensor_noise_std,
@@ -229,7 +233,8 @@ def initialize_rig(rig: TestRig, mass: float, control: ControlConfig) -> None:
     if rig.strategy == "pid_low_gain":
         ki = rig.composite.pid.get_Ki_vector()
         rig.composite.set_integral(context, tau_hold / ki)
-    rig.measurement.initialize(rig.measurement.GetMyMutableContextFromRoot(context), q0, np.zeros(len(q0)), tau_hold)
+    if rig.measurement is not None:
+        rig.measurement.initialize(rig.measurement.GetMyMutableContextFromRoot(context), q0, np.zeros(len(q0)), tau_hold)
     if rig.kalman is not None:
         rig.kalman.set_initial(rig.kalman.GetMyMutableContextFromRoot(context), control.kalman.m0, control.kalman.Q0)
     for logger in rig.loggers.values():

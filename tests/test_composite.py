@@ -28,7 +28,9 @@ def fix(diagram, context, x, xd, ff):
 
 def test_pd_plus_feedforward_arithmetic():
     diagram, cc = build(kp=[10.0, 20.0, 30.0], kd=[1.0, 2.0, 3.0])
-    assert cc.pid.get_name() == "cc_pid" and cc.adder.get_name() == "cc_sum"
+    assert cc.pid is None and cc.adder.get_name() == "cc_sum"
+    # The stateless PD: no continuous state for the simulator to integrate.
+    assert diagram.num_continuous_states() == 0
     context = diagram.CreateDefaultContext()
     fix(diagram, context, x=[0.1, 0.2, 0.3, 1.0, 1.0, 1.0],
         xd=[0.2, 0.0, 0.3, 0.5, 2.0, 1.0], ff=[0.5, -0.5, 1.5])
@@ -36,6 +38,31 @@ def test_pd_plus_feedforward_arithmetic():
     # tau = ff + (1, -4, 0) + (-0.5, 2, 0) = (1.0, -2.5, 1.5)
     tau = diagram.GetOutputPort("tau").Eval(context)
     np.testing.assert_allclose(tau, [1.0, -2.5, 1.5], rtol=1e-14, atol=1e-15)
+
+
+def test_stateless_pd_is_bit_for_bit_the_pid_with_zero_ki():
+    # The PD path must reproduce PidController(ki=0) exactly (same rounding), so that
+    # switching a strategy to it changes no trial result.
+    rng = np.random.default_rng(3)
+    kp, kd = rng.uniform(0.1, 10.0, 3), rng.uniform(0.01, 1.0, 3)
+    pd, _ = build(kp=kp, kd=kd)
+    pid, cc_pid = build(kp=kp, kd=kd, ki=np.zeros(3))
+    assert cc_pid.pid is not None and pid.num_continuous_states() == 3
+    pd_ctx, pid_ctx = pd.CreateDefaultContext(), pid.CreateDefaultContext()
+    for _ in range(500):
+        x = rng.normal(size=6) * 10.0 ** rng.integers(-6, 2)
+        xd = x + rng.normal(size=6) * 10.0 ** rng.integers(-8, 0)
+        ff = rng.normal(size=3)
+        fix(pd, pd_ctx, x, xd, ff)
+        fix(pid, pid_ctx, x, xd, ff)
+        np.testing.assert_array_equal(pd.GetOutputPort("tau").Eval(pd_ctx),
+                                      pid.GetOutputPort("tau").Eval(pid_ctx))
+
+
+def test_stateless_pd_has_no_integral_to_set():
+    diagram, cc = build(kp=1.0, kd=1.0, n=2)
+    with pytest.raises(ValueError, match="no integral"):
+        cc.set_integral(diagram.CreateDefaultContext(), [0.0, 0.0])
 
 
 def test_scalar_gains_and_integral_term():

@@ -2,9 +2,16 @@
 
     tau = tau_ff + Kp (q_d - q) + Kd (v_d - v) [+ Ki int (q_d - q) dt]
 
-Built from Drake's ``PidController`` and an ``Adder``, both added straight to
-the caller's builder (so the PID's integral can be set in its context, e.g.
-to hold the arm against gravity: ``set_integral``). Ports of the returned handles (n joints):
+Built from Drake primitives added straight to the caller's builder, no Python
+per step. With an integral term (``ki`` given): a ``PidController`` and an
+``Adder`` (the PID's integral can be set in its context, e.g. to hold the arm
+against gravity: ``set_integral``). Without (``ki=None``): a stateless PD,
+``Gain(-1)`` -> ``Adder`` (e = x_d - x) -> ``MatrixGain`` [diag(kp) diag(kd)]
+-> ``Adder`` with the feed-forward. That is bit-for-bit the output of a
+``PidController`` with ki = 0 (checked in tests/test_composite.py) but has no
+continuous state, so the simulator does no integration between the discrete
+plant steps (the RK3 integrator's 3 derivative evaluations a step, measured
+~10 us/step). Ports of the returned handles (n joints):
 
     estimated_state  (2n, or state_projection's columns)  [q, v] measured
     desired_state    (2n)  [q_d, v_d]
@@ -12,7 +19,7 @@ to hold the arm against gravity: ``set_integral``). Ports of the returned handle
     output           (n)   tau [N m]
 
 Note: ``PidController`` always carries an n-dimensional continuous integral
-state, even with ki = 0 (ki=None); it does not affect the output then.
+state, even with ki = 0; that is why ki=None builds the stateless PD instead.
 """
 
 from dataclasses import dataclass
@@ -21,13 +28,14 @@ import numpy as np
 
 from pydrake.systems.controllers import PidController
 from pydrake.systems.framework import InputPort, OutputPort
-from pydrake.systems.primitives import Adder
+from pydrake.systems.primitives import Adder, Gain, MatrixGain
 
 
 @dataclass
 class CompositeController:
     """Handles of the systems and ports added by add_composite_controller."""
-    pid: PidController
+    pid: PidController | None
+    """The PidController (with an integral term), None for the stateless PD."""
     adder: Adder
     estimated_state: InputPort
     desired_state: InputPort
@@ -39,6 +47,8 @@ class CompositeController:
         holding the arm against gravity); pydrake does not bind
         PidController::set_integral_value, but z is its whole continuous
         state."""
+        if self.pid is None:
+            raise ValueError("this composite controller has no integral term (ki=None)")
         self.pid.GetMyMutableContextFromRoot(root_context).SetContinuousState(
             np.asarray(z, dtype=float))
 
@@ -67,14 +77,18 @@ def add_composite_controller(builder, kp, kd, ki=None, name="composite",
         kp, kd, ki: gains (scalars or length n; ki=None means no integral
             action). For the paper's test: 1 % (ball) or 4 % (dumbbell) of
             the training PID gains.
-        name: prefix of the added systems' names (<name>_pid, <name>_sum).
+        name: prefix of the added systems' names (<name>_pid, <name>_sum;
+            the stateless PD: <name>_negate, <name>_error, <name>_pd, <name>_sum).
         n: number of joints (inferred from the gains' lengths if omitted).
         state_projection: optional P_x (2n x n_x) selecting [q, v] from a
             larger estimated state (see PidController).
 
     Returns: a CompositeController with the systems and ports.
     """
+    integral = ki is not None
     kp, kd, ki = _gains(kp, kd, 0.0 if ki is None else ki, n)
+    if not integral:
+        return _add_pd(builder, kp, kd, name, state_projection)
     if state_projection is None:
         pid = PidController(kp=kp, ki=ki, kd=kd)
     else:
@@ -89,5 +103,31 @@ def add_composite_controller(builder, kp, kd, ki=None, name="composite",
         pid=pid, adder=adder,
         estimated_state=pid.get_input_port_estimated_state(),
         desired_state=pid.get_input_port_desired_state(),
+        feedforward=adder.get_input_port(0),
+        output=adder.get_output_port(0))
+
+
+def _add_pd(builder, kp, kd, name, state_projection):
+    """tau = tau_ff + [diag(kp) diag(kd)] (x_d + (-P x)): the PidController's
+    arithmetic with ki = 0 (x_d - P x, then kp e_q + kd e_v), without its state."""
+    n = kp.size
+    if state_projection is None:
+        negate = Gain(-1.0, 2 * n)
+    else:
+        P = np.asarray(state_projection, dtype=float)
+        if P.ndim != 2 or P.shape[0] != 2 * n:
+            raise ValueError(f"state_projection must have {2 * n} rows, got shape {P.shape}")
+        negate = MatrixGain(-P)
+    builder.AddNamedSystem(f"{name}_negate", negate)
+    error = builder.AddNamedSystem(f"{name}_error", Adder(2, 2 * n))
+    builder.Connect(negate.get_output_port(), error.get_input_port(1))
+    pd = builder.AddNamedSystem(f"{name}_pd", MatrixGain(np.hstack([np.diag(kp), np.diag(kd)])))
+    builder.Connect(error.get_output_port(), pd.get_input_port())
+    adder = builder.AddNamedSystem(f"{name}_sum", Adder(2, n))
+    builder.Connect(pd.get_output_port(), adder.get_input_port(1))
+    return CompositeController(
+        pid=None, adder=adder,
+        estimated_state=negate.get_input_port(),
+        desired_state=error.get_input_port(0),
         feedforward=adder.get_input_port(0),
         output=adder.get_output_port(0))
