@@ -40,9 +40,8 @@ from drake_tactile.systems.composite import add_composite_controller
 from drake_tactile.systems.direct_map import DirectMap
 from drake_tactile.systems.kalman import KalmanMassEstimator
 from drake_tactile.systems.oracle import OracleFeedforward
-from drake_tactile.systems.sensor_map import SensorMap
 from drake_tactile.systems.step_measurement import StepMeasurement
-from drake_tactile.systems.tactile import TactileSensor
+from drake_tactile.systems.tactile import make_tactile_readout
 from drake_tactile.systems.torque_map import TorqueMap
 from drake_tactile.trajectories import JointTrajectory
 
@@ -154,8 +153,8 @@ def build_test_rig(
         builder.Connect(composite.output, meas.GetInputPort("tau"))
     tactile = builder.AddNamedSystem(
         "tactile",
-        TactileSensor(scene.pad_rest, scene.pad_state_indices(), noise_std=control.sensor_noise_std,
-                      seed=seed + 7919, time_step=dt, noise_steps=n_steps + 10),
+        make_tactile_readout(scene.pad_rest, scene.pad_state_indices(), noise_std=control.sensor_noise_std,
+                             seed=seed + 7919, time_step=dt, noise_steps=n_steps + 10),
     )
     builder.Connect(plant.get_state_output_port(scene.gripper), tactile.get_input_port())
 
@@ -174,22 +173,21 @@ def build_test_rig(
         tmap = builder.AddNamedSystem("torque_map", TorqueMap(models.torque))
         builder.Connect(desired.get_output_port(), tmap.x_port)
         builder.Connect(tmap.tau_port, composite.feedforward)
+        # The observation map at the measured x (a second TorqueMap, or a SensorMap) is
+        # evaluated inside the filter's update (KalmanMassEstimator observation_model):
+        # the same numbers as wiring the map's g, h, variance ports, one callback a step.
         if strategy == "dynamics":
-            obs_map = builder.AddNamedSystem("torque_map_measured", TorqueMap(models.torque))
-            observation = meas.GetOutputPort("tau")
+            obs_model, observation = models.torque, meas.GetOutputPort("tau")
         else:
-            obs_map = builder.AddNamedSystem("sensor_map_measured", SensorMap(models.sensor))
-            observation = tactile.get_output_port()
-        builder.Connect(meas.GetOutputPort("x"), obs_map.x_port)
+            obs_model, observation = models.sensor, tactile.get_output_port()
         k = control.kalman
         kalman = builder.AddNamedSystem(
-            "kalman", KalmanMassEstimator(obs_map.g_port.size(), time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega)
+            "kalman", KalmanMassEstimator(obs_model.n_out, time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega,
+                                          observation_model=obs_model)
         )
         builder.Connect(observation, kalman.GetInputPort("observation"))
-        for name, port in (("g", obs_map.g_port), ("h", obs_map.h_port), ("variance", obs_map.variance_port)):
-            builder.Connect(port, kalman.GetInputPort(name))
+        builder.Connect(meas.GetOutputPort("x"), kalman.GetInputPort("x"))
         builder.Connect(kalman.GetOutputPort("mass"), tmap.mass_port)
-        builder.Connect(kalman.GetOutputPort("mass"), obs_map.mass_port)
         loggers["mass_hat"] = LogVectorOutput(kalman.GetOutputPort("mass"), builder, dt)
         loggers["mass_var"] = LogVectorOutput(kalman.GetOutputPort("mass_variance"), builder, dt)
     elif strategy == "direct":

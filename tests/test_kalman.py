@@ -5,7 +5,9 @@ import pytest
 
 from pydrake.systems.analysis import Simulator
 
+from drake_tactile.linear_in_mass import LinearInMassModel
 from drake_tactile.systems.kalman import KalmanConfig, KalmanMassEstimator
+from drake_tactile.systems.torque_map import TorqueMap
 
 
 def fix(system, context, y, g, h, var):
@@ -18,7 +20,8 @@ def fix(system, context, y, g, h, var):
 def step(system, context):
     """Apply one periodic discrete update in place; return (m, Q)."""
     update = system.EvalUniquePeriodicDiscreteUpdate(context)
-    context.SetDiscreteState(update.value())
+    for i in range(update.num_groups()):   # [m] and [Q]
+        context.SetDiscreteState(i, update.get_vector(i).value())
     return (system.mass_port.Eval(context)[0],
             system.mass_variance_port.Eval(context)[0])
 
@@ -166,3 +169,83 @@ def test_var_floor_and_m_floor():
     system2.set_initial(context2, 0.5, 0.25)
     assert system2.mass_port.Eval(context2)[0] == 0.5
     assert system2.mass_variance_port.Eval(context2)[0] == 0.25
+
+
+class _Affine:
+    """y = A x + b with confidence c0 + |x_0| (LWPR-like predict API)."""
+
+    def __init__(self, A, b, c0):
+        self.A, self.b, self.c0, self.n_in = A, b, np.asarray(c0, float), A.shape[1]
+
+    def predict(self, X, return_conf=False):
+        Y = X @ self.A.T + self.b
+        return (Y, self.c0 + np.abs(X[:, :1])) if return_conf else Y
+
+
+def _affine_model():
+    rng = np.random.default_rng(2)
+    gA, gb, hA, hb = rng.normal(size=(3, 9)), rng.normal(size=3), 10 * rng.normal(size=(3, 9)), 10 * rng.normal(size=3)
+    m1, m2 = 0.005, 0.03
+    r1 = _Affine(gA + m1 * hA, gb + m1 * hb, [0.01, 0.02, 0.03])
+    r2 = _Affine(gA + m2 * hA, gb + m2 * hb, [0.04, 0.05, 0.06])
+    return LinearInMassModel(r1, r2, m1, m2, noise_var=1e-4), (gA, gb, hA, hb)
+
+
+def test_observation_model_ports_and_hand_update():
+    model, (gA, gb, hA, hb) = _affine_model()
+    system = KalmanMassEstimator(3, m0=0.01, Q0=0.2, Omega=1e-3, observation_model=model)
+    assert [system.get_input_port(i).get_name() for i in range(system.num_input_ports())] == ["observation", "x"]
+    assert system.x_port.size() == 9 and system.g_port is None
+    assert not system.HasAnyDirectFeedthrough()
+    context = system.CreateDefaultContext()
+    x = np.linspace(-1.0, 1.0, 9)
+    y = np.array([0.3, -0.2, 0.5])
+    system.observation_port.FixValue(context, y)
+    system.x_port.FixValue(context, x)
+    # By hand: g, h of the affine maps; Sigma at the current estimate m = 0.01
+    # (lambda = 0.2, c_i = c0_i + |x_0| = c0_i + 1).
+    g, h = gA @ x + gb, hA @ x + hb
+    lam = (0.01 - 0.005) / 0.025
+    var = (1 - lam) ** 2 * (np.array([0.01, 0.02, 0.03]) + 1) ** 2 + lam ** 2 * (np.array([0.04, 0.05, 0.06]) + 1) ** 2 + 1e-4
+    P = 0.2 + 1e-3
+    info = 1 / P + np.sum(h * h / var)
+    m_hand = (np.sum(h * (y - g) / var) + 0.01 / P) / info
+    m, Q = step(system, context)
+    assert m == pytest.approx(m_hand, rel=1e-12)
+    assert Q == pytest.approx(1 / info, rel=1e-12)
+
+
+def test_observation_model_equals_map_wired_into_the_four_port_filter():
+    # The fused mode must give exactly what a TorqueMap wired into the g, h, variance
+    # inputs (its mass input fed by the filter's own estimate) gives, step after step.
+    from pydrake.systems.framework import DiagramBuilder
+    model, _ = _affine_model()
+    rng = np.random.default_rng(9)
+    builder = DiagramBuilder()
+    tmap = builder.AddSystem(TorqueMap(model))
+    wired = builder.AddSystem(KalmanMassEstimator(3, m0=0.01, Q0=0.2, Omega=1e-6))
+    fused = builder.AddSystem(KalmanMassEstimator(3, m0=0.01, Q0=0.2, Omega=1e-6, observation_model=model))
+    for name in ("g", "h", "variance"):
+        builder.Connect(tmap.GetOutputPort(name), wired.GetInputPort(name))
+    builder.Connect(wired.mass_port, tmap.mass_port)
+    builder.ExportInput(tmap.x_port, "x_map")
+    builder.ExportInput(fused.x_port, "x_fused")
+    builder.ExportInput(wired.observation_port, "y_wired")
+    builder.ExportInput(fused.observation_port, "y_fused")
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    for k in range(1, 30):
+        x, y = rng.normal(size=9), rng.normal(size=3)
+        for port, v in (("x_map", x), ("x_fused", x), ("y_wired", y), ("y_fused", y)):
+            diagram.GetInputPort(port).FixValue(context, v)
+        simulator.AdvanceTo(k * 1e-3)
+        for a, b in ((wired.mass_port, fused.mass_port), (wired.mass_variance_port, fused.mass_variance_port)):
+            assert a.Eval(wired.GetMyContextFromRoot(context))[0] == b.Eval(fused.GetMyContextFromRoot(context))[0]
+    assert fused.mass_port.Eval(fused.GetMyContextFromRoot(context))[0] != 0.01   # it did update
+
+
+def test_observation_model_size_mismatch():
+    model, _ = _affine_model()
+    with pytest.raises(ValueError, match="outputs"):
+        KalmanMassEstimator(5, observation_model=model)

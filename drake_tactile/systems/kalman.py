@@ -17,8 +17,22 @@ Ports (n = n_obs):
     outputs:  mass           (1)  m_t, from state
               mass_variance  (1)  Q_t, from state
 
-Discrete state [m, Q], updated every ``time_step`` seconds by a periodic
-discrete update. The outputs depend on the state only (no direct
+With ``observation_model`` (a ``LinearInMassModel``, the one a TorqueMap /
+SensorMap wraps) the filter evaluates that model itself: the inputs are then
+``observation`` and ``x`` (model.n_in, the measured state and acceleration)
+instead of g, h, variance, and the update uses
+
+    g, h, c1, c2 = model.components(x),
+    Sigma = model.variance_from_conf(c1, c2, m_t)
+
+which is what the map's g, h, variance outputs give with the map's mass input
+wired to this filter's ``mass`` output (as strategies.py used to wire it), at
+one Python callback a step instead of five (the map's cache entry, g, h,
+variance and this update).
+
+Discrete state: two groups, [m] and [Q], updated every ``time_step`` seconds by
+a periodic discrete update; the outputs are Drake state output ports (copied in
+C++, no Python callback). The outputs depend on the state only (no direct
 feedthrough), so the estimate can close a loop through the maps: the mass
 updated at t_k feeds the feed-forward torque computed at t_{k+1}.
 With ``skip_first`` the first update happens at t = time_step, not at t = 0
@@ -64,11 +78,15 @@ class KalmanMassEstimator(LeafSystem):
         m_floor: optional lower clip for the estimate (None: none).
         var_floor: optional lower clip for Sigma (None: Sigma <= 0 is an
             error).
+        observation_model: optional model with n_in, n_out (= n_obs),
+            components(x) and variance_from_conf(c1, c2, m); replaces the
+            g, h, variance inputs by an ``x`` input (module docstring).
     """
 
     def __init__(self, n_obs, time_step=1e-3, m0=KalmanConfig.m0,
                  Q0=KalmanConfig.Q0, Omega=KalmanConfig.Omega,
-                 skip_first=True, m_floor=None, var_floor=None):
+                 skip_first=True, m_floor=None, var_floor=None,
+                 observation_model=None):
         super().__init__()
         n_obs = int(n_obs)
         if n_obs < 1:
@@ -86,25 +104,33 @@ class KalmanMassEstimator(LeafSystem):
         self._var_floor = None if var_floor is None else float(var_floor)
         self.time_step = float(time_step)
 
+        self._model = observation_model
+        if observation_model is not None and int(observation_model.n_out) != n_obs:
+            raise ValueError(f"observation_model has {observation_model.n_out} "
+                             f"outputs, n_obs is {n_obs}")
+
         self.observation_port = self.DeclareVectorInputPort("observation",
                                                             n_obs)
-        self.g_port = self.DeclareVectorInputPort("g", n_obs)
-        self.h_port = self.DeclareVectorInputPort("h", n_obs)
-        self.variance_port = self.DeclareVectorInputPort("variance", n_obs)
+        if observation_model is None:
+            self.g_port = self.DeclareVectorInputPort("g", n_obs)
+            self.h_port = self.DeclareVectorInputPort("h", n_obs)
+            self.variance_port = self.DeclareVectorInputPort("variance", n_obs)
+            self.x_port = None
+        else:
+            self.g_port = self.h_port = self.variance_port = None
+            self.x_port = self.DeclareVectorInputPort(
+                "x", int(observation_model.n_in))
 
-        self._state_index = self.DeclareDiscreteState(
-            np.array([float(m0), float(Q0)]))
+        self._m_index = self.DeclareDiscreteState(np.array([float(m0)]))
+        self._Q_index = self.DeclareDiscreteState(np.array([float(Q0)]))
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self.time_step,
             offset_sec=self.time_step if skip_first else 0.0,
             update=self._update)
 
-        state_only = {self.xd_ticket()}
-        self.mass_port = self.DeclareVectorOutputPort(
-            "mass", 1, self._calc_mass, prerequisites_of_calc=state_only)
-        self.mass_variance_port = self.DeclareVectorOutputPort(
-            "mass_variance", 1, self._calc_mass_variance,
-            prerequisites_of_calc=state_only)
+        self.mass_port = self.DeclareStateOutputPort("mass", self._m_index)
+        self.mass_variance_port = self.DeclareStateOutputPort(
+            "mass_variance", self._Q_index)
 
     @classmethod
     def from_config(cls, n_obs, config: KalmanConfig, time_step=1e-3,
@@ -116,16 +142,20 @@ class KalmanMassEstimator(LeafSystem):
         """Overwrite [m, Q] in a context (e.g. a new trial's prior)."""
         if not Q0 > 0:
             raise ValueError(f"Q0 must be > 0, got {Q0}")
-        context.get_mutable_discrete_state(self._state_index).SetFromVector(
-            [float(m0), float(Q0)])
+        context.get_mutable_discrete_state(self._m_index).SetAtIndex(0, float(m0))
+        context.get_mutable_discrete_state(self._Q_index).SetAtIndex(0, float(Q0))
 
     def _update(self, context, discrete_state):
-        m, Q = context.get_discrete_state(self._state_index).value()
-        m, Q = float(m), float(Q)
+        m = context.get_discrete_state(self._m_index).GetAtIndex(0)
+        Q = context.get_discrete_state(self._Q_index).GetAtIndex(0)
         y = self.observation_port.Eval(context)
-        g = self.g_port.Eval(context)
-        h = self.h_port.Eval(context)
-        var = self.variance_port.Eval(context)
+        if self._model is None:
+            g = self.g_port.Eval(context)
+            h = self.h_port.Eval(context)
+            var = self.variance_port.Eval(context)
+        else:
+            g, h, c1, c2 = self._model.components(self.x_port.Eval(context))
+            var = self._model.variance_from_conf(c1, c2, m)
         # Cheap checks on the hot path (NaN fails every comparison); the
         # full diagnosis only runs when something is wrong.
         if not var.min() > 0:
@@ -137,8 +167,8 @@ class KalmanMassEstimator(LeafSystem):
             self._raise_bad_inputs(context, y, g, h, var)
         if self._m_floor is not None:
             m_next = max(m_next, self._m_floor)
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
-            [m_next, Q_next])
+        discrete_state.get_mutable_vector(self._m_index).SetAtIndex(0, m_next)
+        discrete_state.get_mutable_vector(self._Q_index).SetAtIndex(0, Q_next)
 
     def _raise_bad_inputs(self, context, y, g, h, var):
         where = f"KalmanMassEstimator at t={context.get_time()}"
@@ -152,11 +182,3 @@ class KalmanMassEstimator(LeafSystem):
                                "(set var_floor to clip)")
         raise RuntimeError(f"{where}: update not finite for inputs y={y}, "
                            f"g={g}, h={h}, variance={var}")
-
-    def _calc_mass(self, context, output):
-        output.SetAtIndex(
-            0, context.get_discrete_state(self._state_index).GetAtIndex(0))
-
-    def _calc_mass_variance(self, context, output):
-        output.SetAtIndex(
-            0, context.get_discrete_state(self._state_index).GetAtIndex(1))
