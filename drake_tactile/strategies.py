@@ -42,7 +42,7 @@ from drake_tactile.systems.kalman import KalmanMassEstimator
 from drake_tactile.systems.oracle import OracleFeedforward
 from drake_tactile.systems.step_measurement import StepMeasurement
 from drake_tactile.systems.tactile import make_tactile_readout
-from drake_tactile.systems.torque_map import TorqueMap
+from drake_tactile.systems.torque_map import make_planned_torque_map
 from drake_tactile.trajectories import JointTrajectory
 
 STRATEGIES = ("pid_low_gain", "fixed_mass", "dynamics", "tactile", "direct", "oracle")
@@ -95,6 +95,18 @@ class TestRig:
     measurement: StepMeasurement | None
     """The step measurement (estimating strategies only: nothing else reads it)."""
     kalman: KalmanMassEstimator | None = None
+
+
+def desired_samples(desired: TrajectorySource, time_step: float, n: int) -> np.ndarray:
+    """The ``desired`` source's output at t_k = k time_step, k = 0 .. n-1, shape (n, size):
+    evaluated through the system itself, so these are the very values it feeds the loop."""
+    ctx = desired.CreateDefaultContext()
+    port = desired.get_output_port()
+    out = np.empty((n, port.size()))
+    for k in range(n):
+        ctx.SetTime(k * time_step)
+        out[k] = port.Eval(ctx)
+    return out
 
 
 def mass_trajectory(masses: np.ndarray, time_step: float) -> PiecewisePolynomial:
@@ -163,33 +175,35 @@ def build_test_rig(
     if strategy == "pid_low_gain":
         ff = builder.AddNamedSystem("no_feedforward", ConstantVectorSource(np.zeros(n)))
         builder.Connect(ff.get_output_port(), composite.feedforward)
-    elif strategy == "fixed_mass":
-        tmap = builder.AddNamedSystem("torque_map", TorqueMap(models.torque))
-        m_fixed = builder.AddNamedSystem("fixed_mass", ConstantVectorSource([control.fixed_mass]))
-        builder.Connect(desired.get_output_port(), tmap.x_port)
-        builder.Connect(m_fixed.get_output_port(), tmap.mass_port)
-        builder.Connect(tmap.tau_port, composite.feedforward)
-    elif strategy in ESTIMATING:
-        tmap = builder.AddNamedSystem("torque_map", TorqueMap(models.torque))
-        builder.Connect(desired.get_output_port(), tmap.x_port)
-        builder.Connect(tmap.tau_port, composite.feedforward)
-        # The observation map at the measured x (a second TorqueMap, or a SensorMap) is
-        # evaluated inside the filter's update (KalmanMassEstimator observation_model):
-        # the same numbers as wiring the map's g, h, variance ports, one callback a step.
-        if strategy == "dynamics":
-            obs_model, observation = models.torque, meas.GetOutputPort("tau")
+    elif strategy in ("fixed_mass",) + ESTIMATING:
+        # The TorqueMap at the desired x: x_d is a known function of time, so g(x_d), h(x_d)
+        # are computed per step before the run and tau = g + m h formed in Drake primitives.
+        tmap = builder.AddSystem(
+            make_planned_torque_map(models.torque, desired_samples(desired, dt, n_steps + 10), dt))
+        tmap.set_name("torque_map")
+        builder.Connect(tmap.GetOutputPort("tau"), composite.feedforward)
+        tmap_mass = tmap.GetInputPort("mass")
+        if strategy == "fixed_mass":
+            m_fixed = builder.AddNamedSystem("fixed_mass", ConstantVectorSource([control.fixed_mass]))
+            builder.Connect(m_fixed.get_output_port(), tmap_mass)
         else:
-            obs_model, observation = models.sensor, tactile.get_output_port()
-        k = control.kalman
-        kalman = builder.AddNamedSystem(
-            "kalman", KalmanMassEstimator(obs_model.n_out, time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega,
-                                          observation_model=obs_model)
-        )
-        builder.Connect(observation, kalman.GetInputPort("observation"))
-        builder.Connect(meas.GetOutputPort("x"), kalman.GetInputPort("x"))
-        builder.Connect(kalman.GetOutputPort("mass"), tmap.mass_port)
-        loggers["mass_hat"] = LogVectorOutput(kalman.GetOutputPort("mass"), builder, dt)
-        loggers["mass_var"] = LogVectorOutput(kalman.GetOutputPort("mass_variance"), builder, dt)
+            # The observation map at the measured x (a second TorqueMap, or a SensorMap) is
+            # evaluated inside the filter's update (KalmanMassEstimator observation_model):
+            # the same numbers as wiring the map's g, h, variance ports, one callback a step.
+            if strategy == "dynamics":
+                obs_model, observation = models.torque, meas.GetOutputPort("tau")
+            else:
+                obs_model, observation = models.sensor, tactile.get_output_port()
+            k = control.kalman
+            kalman = builder.AddNamedSystem(
+                "kalman", KalmanMassEstimator(obs_model.n_out, time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega,
+                                              observation_model=obs_model)
+            )
+            builder.Connect(observation, kalman.GetInputPort("observation"))
+            builder.Connect(meas.GetOutputPort("x"), kalman.GetInputPort("x"))
+            builder.Connect(kalman.GetOutputPort("mass"), tmap_mass)
+            loggers["mass_hat"] = LogVectorOutput(kalman.GetOutputPort("mass"), builder, dt)
+            loggers["mass_var"] = LogVectorOutput(kalman.GetOutputPort("mass_variance"), builder, dt)
     elif strategy == "direct":
         dmap = builder.AddNamedSystem("direct_map", DirectMap(models.direct, n_x=3 * n, n_s=len(scene.pad_joints)))
         builder.Connect(desired.get_output_port(), dmap.x_port)

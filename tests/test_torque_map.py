@@ -107,3 +107,27 @@ def test_one_prediction_per_x(setup):
     system.tau_port.Eval(context)
     system.g_port.Eval(context)
     assert (r1.calls, r2.calls) == (2, 2)
+
+
+def test_planned_map_is_bit_for_bit_the_map_along_a_path(setup):
+    # make_planned_torque_map plays back g(x_k), h(x_k) and forms g + m h in Drake; it must
+    # equal the TorqueMap fed x_k at t_k (and one ulp either side of t_k), for any mass.
+    from drake_tactile.systems.torque_map import make_planned_torque_map
+    system, context, _, _ = setup
+    dt = 1e-3
+    X = RNG.normal(size=(40, 9))
+    planned = make_planned_torque_map(system.model, X, dt)
+    assert planned.num_continuous_states() == 0 and planned.num_discrete_state_groups() == 0
+    pctx = planned.CreateDefaultContext()
+    mass_in, tau_out = planned.GetInputPort("mass"), planned.GetOutputPort("tau")
+    for k, x in enumerate(X):
+        m = RNG.uniform(0.0, 0.04)
+        system.x_port.FixValue(context, x)
+        system.mass_port.FixValue(context, [m])
+        expected = system.tau_port.Eval(context).copy()
+        mass_in.FixValue(pctx, [m])
+        for t in (k * dt, np.nextafter(k * dt, -1.0), np.nextafter(k * dt, 1.0)):
+            pctx.SetTime(t)
+            np.testing.assert_array_equal(tau_out.Eval(pctx), expected)
+    pctx.SetTime(1.0)   # past the samples: the last row holds
+    np.testing.assert_array_equal(tau_out.Eval(pctx), expected)

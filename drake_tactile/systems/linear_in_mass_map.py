@@ -19,12 +19,22 @@ All outputs are direct feedthrough (no state). The regressors are evaluated
 once per change of ``x``: (g, h, c1, c2) live in a cache entry whose only
 prerequisite is the ``x`` input, so the four outputs share one prediction
 and a change of ``mass`` alone costs no regression.
+
+Along a known path: :func:`make_planned_map` is the main output y = g + m h for
+an x that is a known function of time (the desired trajectory), with g(x_k),
+h(x_k) computed before the run for every control step k and played back as
+the zero-order-hold D(t) = h, y0(t) = g of a stateless Drake
+``TrajectoryAffineSystem`` (y = y0(t) + D(t) u with u = m: g + h m, the same
+floating-point operations as :meth:`LinearInMassMap._calc_y`), so the loop
+runs no Python and no regression for it.
 """
 
 import numpy as np
 
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
+from pydrake.systems.primitives import TrajectoryAffineSystem
+from pydrake.trajectories import PiecewisePolynomial
 
 
 class LinearInMassMap(LeafSystem):
@@ -94,3 +104,41 @@ class LinearInMassMap(LeafSystem):
         c1, c2 = self._eval_terms(context)[2:]
         output.SetFromVector(
             self._model.variance_from_conf(c1, c2, self._mass(context)))
+
+
+def make_planned_map(model, x_samples, time_step, output_name="y"):
+    """The main output of a :class:`LinearInMassMap` at x = x_samples[k] during control step
+    k (t in [(k - 1/2) dt, (k + 1/2) dt), so row round(t / dt); the last row holds after).
+
+    Returns a ``Diagram`` with input ``mass`` (1) and output ``output_name`` (model.n_out),
+    equal bit for bit to a LinearInMassMap whose ``x`` input reads x_samples[k] at t_k
+    (tests/test_torque_map.py). ``x_samples``: (n_steps, model.n_in), e.g. the desired
+    (q_d, v_d, a_d) sampled at t_k = k dt from the same TrajectorySource the map would read.
+    """
+    X = np.atleast_2d(np.asarray(x_samples, dtype=float))
+    if X.shape[1] != int(model.n_in) or X.shape[0] < 1:
+        raise ValueError(f"x_samples must have shape (n, {model.n_in}), got {X.shape}")
+    if not time_step > 0:
+        raise ValueError("time_step must be > 0")
+    n_out = int(model.n_out)
+    G = np.empty((X.shape[0], n_out))
+    H = np.empty((X.shape[0], n_out))
+    for k, x in enumerate(X):   # the very call LinearInMassMap makes (no batch shortcut)
+        G[k], H[k] = model.components(x)[:2]
+    breaks = (np.arange(X.shape[0] + 1) - 0.5) * float(time_step)
+
+    def zoh(values):
+        return PiecewisePolynomial.ZeroOrderHold(breaks, np.vstack([values, values[-1:]]).T)
+
+    def empty(rows, cols):
+        return PiecewisePolynomial(np.zeros((rows, cols)))
+
+    # No state (A, B, f0, C empty): y = y0(t) + D(t) u = g_k + h_k m.
+    affine = TrajectoryAffineSystem(empty(0, 0), empty(0, 1), empty(0, 1), empty(n_out, 0), zoh(H), zoh(G), 0.0)
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("g_plus_h_m", affine)
+    builder.ExportInput(affine.get_input_port(), "mass")
+    builder.ExportOutput(affine.get_output_port(), output_name)
+    diagram = builder.Build()
+    diagram.set_name(f"planned_{output_name}_map")
+    return diagram

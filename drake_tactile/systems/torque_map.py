@@ -9,7 +9,7 @@ Ports (see ``LinearInMassMap``):
               Kalman mass estimator on the dynamics pathway, eqs. 10-11)
 """
 
-from drake_tactile.systems.linear_in_mass_map import LinearInMassMap
+from drake_tactile.systems.linear_in_mass_map import LinearInMassMap, make_planned_map
 
 
 class TorqueMap(LinearInMassMap):
@@ -18,3 +18,9 @@ class TorqueMap(LinearInMassMap):
     def __init__(self, model):
         super().__init__(model, output_name="tau")
         self.tau_port = self.y_port
+
+
+def make_planned_torque_map(model, x_samples, time_step):
+    """The TorqueMap's ``tau`` along a known x(t) (``make_planned_map``): a Diagram with
+    input ``mass`` and output ``tau``, no Python in the loop."""
+    return make_planned_map(model, x_samples, time_step, output_name="tau")
