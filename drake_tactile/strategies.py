@@ -40,7 +40,7 @@ from drake_tactile.systems.composite import add_composite_controller
 from drake_tactile.systems.direct_map import DirectMap
 from drake_tactile.systems.kalman import KalmanMassEstimator
 from drake_tactile.systems.oracle import OracleFeedforward
-from drake_tactile.systems.step_measurement import StepMeasurement
+from drake_tactile.systems.step_measurement import initialize_step_measurement, make_step_measurement
 from drake_tactile.systems.tactile import make_tactile_readout
 from drake_tactile.systems.torque_map import make_planned_torque_map
 from drake_tactile.trajectories import JointTrajectory
@@ -92,8 +92,9 @@ class TestRig:
     """VectorLogSinks: ``state`` (plant), ``tau`` (applied), ``x_desired``, ``s``,
     and ``mass_hat``/``mass_var`` for the estimating strategies."""
     composite: object
-    measurement: StepMeasurement | None
-    """The step measurement (estimating strategies only: nothing else reads it)."""
+    measurement: object | None
+    """The step measurement (a ``make_step_measurement`` diagram; estimating strategies
+    only: nothing else reads it)."""
     kalman: KalmanMassEstimator | None = None
 
 
@@ -156,12 +157,11 @@ def build_test_rig(
 
     meas = None
     if strategy in ESTIMATING:
-        meas = builder.AddNamedSystem(
-            "step_measurement",
-            StepMeasurement(n_joints=n, time_step=dt, tau_noise_std=control.tau_noise_std, seed=seed,
-                            n_steps_max=n_steps + 10),
-        )
+        meas = builder.AddSystem(
+            make_step_measurement(n_joints=n, time_step=dt, tau_noise_std=control.tau_noise_std, seed=seed,
+                                  n_steps_max=n_steps + 10))
         builder.Connect(plant.get_state_output_port(scene.arm), meas.GetInputPort("state"))
+        builder.Connect(plant.get_generalized_acceleration_output_port(scene.arm), meas.GetInputPort("acceleration"))
         builder.Connect(composite.output, meas.GetInputPort("tau"))
     tactile = builder.AddNamedSystem(
         "tactile",
@@ -246,7 +246,8 @@ def initialize_rig(rig: TestRig, mass: float, control: ControlConfig) -> None:
         ki = rig.composite.pid.get_Ki_vector()
         rig.composite.set_integral(context, tau_hold / ki)
     if rig.measurement is not None:
-        rig.measurement.initialize(rig.measurement.GetMyMutableContextFromRoot(context), q0, np.zeros(len(q0)), tau_hold)
+        initialize_step_measurement(rig.measurement, rig.measurement.GetMyMutableContextFromRoot(context), q0,
+                                    np.zeros(len(q0)), tau_hold)
     if rig.kalman is not None:
         rig.kalman.set_initial(rig.kalman.GetMyMutableContextFromRoot(context), control.kalman.m0, control.kalman.Q0)
     for logger in rig.loggers.values():

@@ -154,3 +154,76 @@ def test_zero_noise_exact_and_validation():
         StepMeasurement(n_joints=1, tau_noise_std=-1.0)
     with pytest.raises(ValueError):
         system.initialize(context, [0.0, 1.0], [0.0], [0.0])
+
+
+def test_primitives_version_hand_values():
+    from drake_tactile.systems.step_measurement import initialize_step_measurement, make_step_measurement
+    system = make_step_measurement(n_joints=2, time_step=DT)
+    assert [system.get_input_port(i).get_name() for i in range(3)] == ["state", "acceleration", "tau"]
+    assert [system.get_output_port(i).get_name() for i in range(3)] == ["x", "tau", "valid"]
+    assert system.num_continuous_states() == 0
+    context = system.CreateDefaultContext()
+    q0, v0, tau0 = np.array([0.1, 0.2]), np.array([0.0, 0.5]), np.array([1.0, -1.0])
+    initialize_step_measurement(system, context, q0, v0, tau0)
+    q1, v1, a0, tau1 = np.array([0.11, 0.19]), np.array([0.3, 0.4]), np.array([300.0, -100.0]), np.array([2.0, 3.0])
+    system.GetInputPort("state").FixValue(context, np.concatenate([q1, v1]))
+    system.GetInputPort("acceleration").FixValue(context, a0)
+    system.GetInputPort("tau").FixValue(context, tau1)
+    # t = 0: the initial latch (zero acceleration), no completed step yet.
+    np.testing.assert_array_equal(system.GetOutputPort("x").Eval(context), np.concatenate([q0, v0, [0.0, 0.0]]))
+    np.testing.assert_array_equal(system.GetOutputPort("tau").Eval(context), tau0)
+    assert system.GetOutputPort("valid").Eval(context)[0] == 0.0
+    # The latch at t = 0 takes the inputs; at t = dt they are the sample.
+    simulator = Simulator(system, context)
+    simulator.AdvanceTo(DT)
+    np.testing.assert_array_equal(system.GetOutputPort("x").Eval(context), np.concatenate([q1, v1, a0]))
+    np.testing.assert_array_equal(system.GetOutputPort("tau").Eval(context), tau1)
+    assert system.GetOutputPort("valid").Eval(context)[0] == 1.0
+
+
+def test_primitives_version_is_bit_for_bit_the_leaf_system_on_a_plant():
+    # In a discrete plant's loop (random torques, noisy tau): x and tau of both versions,
+    # logged every step, must be identical (the plant's acceleration port is its
+    # (v_{k+1} - v_k)/dt exactly).
+    from pydrake.systems.primitives import LogVectorOutput
+    from drake_tactile.config import SceneConfig
+    from drake_tactile.scene import build_scene, set_object_mass
+    from drake_tactile.systems.step_measurement import initialize_step_measurement, make_step_measurement
+    builder = DiagramBuilder()
+    scene = build_scene(builder, SceneConfig(task="ball"))
+    plant = scene.plant
+    kw = dict(n_joints=3, time_step=DT, tau_noise_std=1e-3, seed=4, n_steps_max=400)
+    leaf = builder.AddSystem(StepMeasurement(**kw))
+    prim = builder.AddSystem(make_step_measurement(**kw))
+    for m in (leaf, prim):
+        builder.Connect(plant.get_state_output_port(scene.arm), m.GetInputPort("state"))
+    builder.Connect(plant.get_generalized_acceleration_output_port(scene.arm), prim.GetInputPort("acceleration"))
+    tau_src = builder.AddSystem(_PiecewiseTorque(np.random.default_rng(1).normal(size=(301, 3)), DT))
+    for m in (leaf, prim):
+        builder.Connect(tau_src.get_output_port(), m.GetInputPort("tau"))
+    builder.Connect(tau_src.get_output_port(), plant.get_actuation_input_port(scene.arm))
+    logs = {(name, port): LogVectorOutput(m.GetOutputPort(port), builder, DT)
+            for name, m in (("leaf", leaf), ("prim", prim)) for port in ("x", "tau", "valid")}
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    set_object_mass(scene, plant_context, 0.02)
+    q0 = np.array([0.1, -0.4, 0.8])
+    plant.SetPositions(plant_context, scene.arm, q0)
+    for m in (leaf, prim):
+        initialize_step_measurement(m, m.GetMyMutableContextFromRoot(context), q0, np.zeros(3), np.ones(3))
+    simulator.AdvanceTo(300 * DT)
+    for port in ("x", "tau", "valid"):
+        a = logs[("leaf", port)].FindLog(context).data()
+        b = logs[("prim", port)].FindLog(context).data()
+        assert a.shape == b.shape == (a.shape[0], 301)
+        np.testing.assert_array_equal(a, b)
+    assert np.abs(logs[("leaf", "x")].FindLog(context).data()[6:]).max() > 1.0   # it did accelerate
+
+
+def _PiecewiseTorque(values, dt):
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+    breaks = (np.arange(values.shape[0] + 1) - 0.5) * dt
+    return TrajectorySource(PiecewisePolynomial.ZeroOrderHold(breaks, np.vstack([values, values[-1:]]).T))

@@ -7,11 +7,16 @@ the *measured* sensor values.
 
 Ports: inputs ``x`` (3n: q_d, v_d, a_d) and ``s`` (the sensor values, 5); outputs ``tau``
 (n) and ``conf`` (n, the regressor's confidence bound, same units).
+
+Each output computes the prediction in its own callback (no Drake cache entry: in the
+control loop only ``tau`` is read, and a cache entry would cost a second Python callback
+and an AbstractValue copy every step). Evaluating both outputs at the same (x, s) still
+runs one prediction: the last (z, prediction) pair is kept, and reused when the new z is
+equal element for element (the regressor is a pure function of z).
 """
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 
 class DirectMap(LeafSystem):
@@ -27,13 +32,8 @@ class DirectMap(LeafSystem):
         n_out = y.size
         self._x_port = self.DeclareVectorInputPort("x", self._n_x)
         self._s_port = self.DeclareVectorInputPort("s", self._n_s)
-        # One prediction per new (x, s), shared by both outputs.
-        self._prediction = self.DeclareCacheEntry(
-            "tau, conf at (x, s)",
-            ValueProducer(allocate=AbstractValue.Make((np.zeros(n_out), np.zeros(n_out))).Clone, calc=self._calc_prediction),
-            {self._x_port.ticket(), self._s_port.ticket()},
-        )
-        prereq = {self._prediction.ticket()}
+        self._last = None   # (z, (y, conf)) of the last prediction
+        prereq = {self._x_port.ticket(), self._s_port.ticket()}
         self.x_port, self.s_port = self._x_port, self._s_port
         self.tau_port = self.DeclareVectorOutputPort("tau", BasicVector(n_out), self._calc_tau, prerequisites_of_calc=prereq)
         self.conf_port = self.DeclareVectorOutputPort("conf", BasicVector(n_out), self._calc_conf, prerequisites_of_calc=prereq)
@@ -45,11 +45,17 @@ class DirectMap(LeafSystem):
             y, c = self._reg.predict(z[None, :], return_conf=True)
         return np.asarray(y, dtype=float).ravel(), np.asarray(c, dtype=float).ravel()
 
-    def _calc_prediction(self, context, value):
-        value.set_value(self._predict(np.concatenate([self._x_port.Eval(context), self._s_port.Eval(context)])))
+    def _prediction(self, context):
+        z = np.concatenate([self._x_port.Eval(context), self._s_port.Eval(context)])
+        last = self._last
+        if last is not None and np.array_equal(last[0], z):
+            return last[1]
+        prediction = self._predict(z)
+        self._last = (z, prediction)
+        return prediction
 
     def _calc_tau(self, context, output):
-        output.SetFromVector(self._prediction.Eval(context)[0])
+        output.SetFromVector(self._prediction(context)[0])
 
     def _calc_conf(self, context, output):
-        output.SetFromVector(self._prediction.Eval(context)[1])
+        output.SetFromVector(self._prediction(context)[1])
