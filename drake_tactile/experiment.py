@@ -175,7 +175,7 @@ def _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall):
     p_d = rig.jt.path.p[1:n_steps + 1]
     err = np.linalg.norm(p - p_d, axis=1)
     tau = logs["tau"].data().T[:n_steps]  # applied during step k (logged at t_k)
-    x_d = logs["x_desired"].data().T[:n_steps]
+    x_d = rig.x_desired[:n_steps]  # the desired source's output at t_k (no logger needed)
     x_all = logs["state"].data().T[:n_steps]
     oracle = _oracle(config.scene)
     tau_or = np.array([oracle.torque(x_d[k], x_all[k], masses[k]) for k in range(n_steps)])
@@ -201,13 +201,13 @@ def _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall):
     if strategy in ESTIMATING:
         # The estimate logged at t_{k+1} has seen steps 0..k-1 (one-step pipeline); compare
         # it with the true mass of step k.
-        m_hat = logs["mass_hat"].data()[0][1:n_steps + 1]
+        m_hat = logs["mass_estimate"].data()[0][1:n_steps + 1]
         var = float(np.var(masses))
         rec["mass_nmse"] = _nmse(m_hat, masses, var)
         rec["mass_nmse_first2000"] = _nmse(m_hat[:TAIL], masses[:TAIL], var)
         rec["mass_nmse_last2000"] = _nmse(m_hat[-TAIL:], masses[-TAIL:], var)
         traces["m_hat"] = m_hat
-        traces["m_var"] = logs["mass_var"].data()[0][1:n_steps + 1]
+        traces["m_var"] = logs["mass_estimate"].data()[1][1:n_steps + 1]
     return rec, traces
 
 

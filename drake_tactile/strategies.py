@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, LogVectorOutput, Multiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_tactile.config import ControlConfig, PidConfig, SceneConfig
@@ -89,13 +89,15 @@ class TestRig:
     scene: Scene
     jt: JointTrajectory
     loggers: dict
-    """VectorLogSinks: ``state`` (plant), ``tau`` (applied), ``x_desired``, ``s``,
-    and ``mass_hat``/``mass_var`` for the estimating strategies."""
+    """VectorLogSinks: ``state`` (plant), ``tau`` (applied), ``s``, and
+    ``mass_estimate`` (rows m_hat, Q) for the estimating strategies."""
     composite: object
     measurement: object | None
     """The step measurement (a ``make_step_measurement`` diagram; estimating strategies
     only: nothing else reads it)."""
     kalman: KalmanMassEstimator | None = None
+    x_desired: np.ndarray | None = None
+    """The desired (q, v, a) the loop reads at t_k = k dt, rows k = 0 .. n_steps + 9."""
 
 
 def desired_samples(desired: TrajectorySource, time_step: float, n: int) -> np.ndarray:
@@ -146,13 +148,16 @@ def build_test_rig(
     n = len(scene.arm_joints)
 
     desired = builder.AddNamedSystem("desired", TrajectorySource(jt.traj, output_derivative_order=2))
-    desired_qv = builder.AddNamedSystem("desired_state", TrajectorySource(jt.traj, output_derivative_order=1))
+    # [q_d, v_d] for the PD: the first 2n entries of the same source (one spline evaluation
+    # a step instead of two; the same numbers as a second, first-order TrajectorySource).
+    desired_qv = builder.AddNamedSystem("desired_state", Demultiplexer([2 * n, n]))
+    builder.Connect(desired.get_output_port(), desired_qv.get_input_port())
     fraction = control.feedback_fraction_for(scene_config.task)
     kp, kd = fraction * np.asarray(pid.kp), fraction * np.asarray(pid.kd)
     ki = fraction * np.asarray(pid.ki) if strategy == "pid_low_gain" else None
     composite = add_composite_controller(builder, kp=kp, kd=kd, ki=ki, name="feedback", n=n)
     builder.Connect(plant.get_state_output_port(scene.arm), composite.estimated_state)
-    builder.Connect(desired_qv.get_output_port(), composite.desired_state)
+    builder.Connect(desired_qv.get_output_port(0), composite.desired_state)
     builder.Connect(composite.output, plant.get_actuation_input_port(scene.arm))
 
     meas = None
@@ -172,14 +177,16 @@ def build_test_rig(
 
     kalman = None
     loggers = {}
+    # The desired (q, v, a) at every step: for the planned torque map and, instead of a
+    # logger, for the metrics (the very values the source gives at t_k).
+    x_desired = desired_samples(desired, dt, n_steps + 10)
     if strategy == "pid_low_gain":
         ff = builder.AddNamedSystem("no_feedforward", ConstantVectorSource(np.zeros(n)))
         builder.Connect(ff.get_output_port(), composite.feedforward)
     elif strategy in ("fixed_mass",) + ESTIMATING:
         # The TorqueMap at the desired x: x_d is a known function of time, so g(x_d), h(x_d)
         # are computed per step before the run and tau = g + m h formed in Drake primitives.
-        tmap = builder.AddSystem(
-            make_planned_torque_map(models.torque, desired_samples(desired, dt, n_steps + 10), dt))
+        tmap = builder.AddSystem(make_planned_torque_map(models.torque, x_desired, dt))
         tmap.set_name("torque_map")
         builder.Connect(tmap.GetOutputPort("tau"), composite.feedforward)
         tmap_mass = tmap.GetInputPort("mass")
@@ -202,8 +209,11 @@ def build_test_rig(
             builder.Connect(observation, kalman.GetInputPort("observation"))
             builder.Connect(meas.GetOutputPort("x"), kalman.GetInputPort("x"))
             builder.Connect(kalman.GetOutputPort("mass"), tmap_mass)
-            loggers["mass_hat"] = LogVectorOutput(kalman.GetOutputPort("mass"), builder, dt)
-            loggers["mass_var"] = LogVectorOutput(kalman.GetOutputPort("mass_variance"), builder, dt)
+            # One logger for [m_hat, Q] (rows 0, 1).
+            estimate = builder.AddNamedSystem("mass_estimate", Multiplexer([1, 1]))
+            builder.Connect(kalman.GetOutputPort("mass"), estimate.get_input_port(0))
+            builder.Connect(kalman.GetOutputPort("mass_variance"), estimate.get_input_port(1))
+            loggers["mass_estimate"] = LogVectorOutput(estimate.get_output_port(0), builder, dt)
     elif strategy == "direct":
         dmap = builder.AddNamedSystem("direct_map", DirectMap(models.direct, n_x=3 * n, n_s=len(scene.pad_joints)))
         builder.Connect(desired.get_output_port(), dmap.x_port)
@@ -220,13 +230,12 @@ def build_test_rig(
 
     loggers["state"] = LogVectorOutput(plant.get_state_output_port(), builder, dt)
     loggers["tau"] = LogVectorOutput(composite.output, builder, dt)
-    loggers["x_desired"] = LogVectorOutput(desired.get_output_port(), builder, dt)
     loggers["s"] = LogVectorOutput(tactile.get_output_port(), builder, dt)
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
     diagram = builder.Build()
     diagram.set_name(f"{scene_config.task}_{strategy}")
-    return TestRig(strategy, diagram, Simulator(diagram), scene, jt, loggers, composite, meas, kalman)
+    return TestRig(strategy, diagram, Simulator(diagram), scene, jt, loggers, composite, meas, kalman, x_desired)
 
 
 def initialize_rig(rig: TestRig, mass: float, control: ControlConfig) -> None:
