@@ -3,8 +3,8 @@
 Every diagram has the same skeleton::
 
     desired (TrajectorySource: q_d, v_d, a_d) --+--> feed-forward --> composite (ff + low-gain PD) --> plant
-    plant --> StepMeasurement (sample of the last step: x_meas, tau_meas)
-    plant --> TactileSensor (s)
+    plant --> tactile readout (s)
+    plant --> step measurement (sample of the last step: x_meas, tau_meas; estimating strategies)
 
 and the strategy decides the feed-forward:
 
@@ -12,16 +12,34 @@ and the strategy decides the feed-forward:
 pid_low_gain   none: the low-gain PD plus the training integral term (a "low-gain PID")
 fixed_mass     TorqueMap at x_d with the wrong, fixed mass (ControlConfig.fixed_mass)
 dynamics       TorqueMap at x_d with m_hat; m_hat from a KalmanMassEstimator fed the
-               applied torque and a second TorqueMap at the measured x (eqs. 9-11)
+               applied torque and the torque model at the measured x (eqs. 9-11)
 tactile        TorqueMap at x_d with m_hat; m_hat from a KalmanMassEstimator fed the
-               sensor values and a SensorMap at the measured x (eqs. 14, 10-11)
+               sensor values and the sensor model at the measured x (eqs. 14, 10-11)
 direct         DirectMap (x_d, s) -> tau, no inference (sec. 5)
 oracle         OracleFeedforward: Drake's inverse dynamics with the true object
 =============  ==================================================================
 
 The Kalman filter's observation of step k (applied torque tau_k, or the sensor reading
-at its end) is paired with the measured sample x_k of that step (StepMeasurement); its
-estimate feeds the feed-forward from the next step on.
+at its end) is paired with the measured sample x_k of that step (the step measurement);
+its estimate feeds the feed-forward from the next step on.
+
+Speed (benchmarks/step_cost.py; each Python callback in the 1 ms loop costs ~10 us plus
+several times its own memory traffic, benchmarks/python_floor.py): everything that needs
+no Python per step is built from Drake primitives, with the same arithmetic as the
+LeafSystems (bit for bit; tests/ compare them):
+
+* the PD without integral term (``add_composite_controller(ki=None)``): stateless, so
+  the simulator does no continuous integration;
+* the tactile readout (``make_tactile_readout``) and the step measurement
+  (``make_step_measurement``) instead of the TactileSensor / StepMeasurement LeafSystems
+  (which data collection uses);
+* the TorqueMap at x_d: x_d is known in advance, so g(x_d), h(x_d) are computed per step
+  before the run and g + m h played back (``make_planned_torque_map``);
+* the measured-x map of the estimating strategies is evaluated inside the Kalman update
+  (``KalmanMassEstimator(observation_model=...)``): one callback a step for the filter.
+
+Python left in the loop: the Kalman update (dynamics, tactile), the DirectMap (direct),
+the OracleFeedforward (oracle).
 """
 
 from dataclasses import dataclass
