@@ -178,7 +178,7 @@ def _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall):
     x_d = rig.x_desired[:n_steps]  # the desired source's output at t_k (no logger needed)
     x_all = logs["state"].data().T[:n_steps]
     oracle = _oracle(config.scene)
-    tau_or = np.array([oracle.torque(x_d[k], x_all[k], masses[k]) for k in range(n_steps)])
+    tau_or = oracle.torques(x_d, x_all, masses[:n_steps])  # = [oracle.torque(...) for each k], batched
     rec = {
         "strategy": strategy,
         "trajectory": float(trajectory),

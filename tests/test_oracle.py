@@ -69,3 +69,18 @@ def test_ports_match_direct_call(setup):
     oracle.GetInputPort("plant_state").FixValue(ctx, x)
     oracle.GetInputPort("mass").FixValue(ctx, [0.02])
     np.testing.assert_allclose(oracle.GetOutputPort("tau").Eval(ctx), oracle.torque(xd, x, 0.02), rtol=0, atol=0)
+
+
+def test_batch_torques_equal_the_per_sample_torque(setup):
+    # torques() (the post-hoc metric) must give torque() row by row, bit for bit.
+    cfg, oracle, scene = setup
+    plant = scene.plant
+    rng = np.random.default_rng(7)
+    ctx = plant.CreateDefaultContext()
+    base = settled_state(cfg, np.array([0.2, 0.4, 1.0]), 0.02)
+    n = 25
+    X = base + rng.normal(size=(n, base.size)) * 1e-3
+    XD = rng.normal(size=(n, 9))
+    masses = np.concatenate([np.full(5, 0.02), rng.uniform(0.0, 0.06, n - 5)])
+    one = np.array([oracle.torque(XD[k], X[k], masses[k]) for k in range(n)])
+    np.testing.assert_array_equal(oracle.torques(XD, X, masses), one)

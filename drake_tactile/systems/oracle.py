@@ -82,3 +82,46 @@ class OracleFeedforward(LeafSystem):
             a_h = (target - tau[i]) / slope
             tau = tau + a_h * (tau_1 - tau)
         return tau[self._arm_v] + self._arm_damping * xd[3:6]
+
+    def torques(self, x_desired, plant_states, masses) -> np.ndarray:
+        """:meth:`torque` for many samples at once (rows), the same numbers bit for bit: the
+        arm's desired (q, v) and vdot are written into all rows with array operations, so
+        each step only sets the mass, the state and runs the two Drake calls (e.g. the
+        post-hoc oracle torque of a whole trial)."""
+        plant, ctx, forces = self._plant, self._ctx, self._forces
+        xd = np.asarray(x_desired, dtype=float)
+        X = np.array(plant_states, dtype=float)
+        masses = np.asarray(masses, dtype=float)
+        n = X.shape[0]
+        if xd.shape[0] != n or masses.shape[0] != n:
+            raise ValueError("x_desired, plant_states and masses need the same number of rows")
+        X[:, self._arm_q] = xd[:, 0:3]
+        X[:, self._nq + self._arm_v] = xd[:, 3:6]
+        VD = np.zeros((n, plant.num_velocities()))
+        VD[:, self._arm_v] = xd[:, 6:9]
+        out = np.empty((n, plant.num_velocities()))
+        if not (np.all(np.isfinite(masses)) and np.all(masses >= 0.0)):
+            raise ValueError(f"object masses must be finite and >= 0, got {masses}")
+        # set_object_mass's arithmetic (floor, equal split), its checks done above at once.
+        bodies, floor = self._scene.object_bodies, self._scene.config.mass_floor
+        for k in range(n):
+            mass = float(masses[k])
+            if mass != self._last_mass:
+                per_body = max(mass, floor) / len(bodies)
+                for body in bodies:
+                    body.SetMass(ctx, per_body)
+                self._last_mass = mass
+            plant.SetPositionsAndVelocities(ctx, X[k])
+            plant.CalcForceElementsContribution(ctx, forces)
+            tau = plant.CalcInverseDynamics(ctx, VD[k], forces)
+            if self._hinge_v is not None:
+                i = self._hinge_v
+                target = -self._hinge_damping * X[k, self._nq + i]
+                vdot = VD[k].copy()
+                vdot[i] = 1.0
+                tau_1 = plant.CalcInverseDynamics(ctx, vdot, forces)
+                slope = tau_1[i] - tau[i]
+                a_h = (target - tau[i]) / slope
+                tau = tau + a_h * (tau_1 - tau)
+            out[k] = tau
+        return out[:, self._arm_v] + self._arm_damping * xd[:, 3:6]
