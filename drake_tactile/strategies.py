@@ -3,8 +3,8 @@
 Every diagram has the same skeleton::
 
     desired (TrajectorySource: q_d, v_d, a_d) --+--> feed-forward --> composite (ff + low-gain PD) --> plant
-    plant --> StepMeasurement (sample of the last step: x_meas, tau_meas)
-    plant --> TactileSensor (s)
+    plant --> tactile readout (s)
+    plant --> step measurement (sample of the last step: x_meas, tau_meas; estimating strategies)
 
 and the strategy decides the feed-forward:
 
@@ -12,16 +12,34 @@ and the strategy decides the feed-forward:
 pid_low_gain   none: the low-gain PD plus the training integral term (a "low-gain PID")
 fixed_mass     TorqueMap at x_d with the wrong, fixed mass (ControlConfig.fixed_mass)
 dynamics       TorqueMap at x_d with m_hat; m_hat from a KalmanMassEstimator fed the
-               applied torque and a second TorqueMap at the measured x (eqs. 9-11)
+               applied torque and the torque model at the measured x (eqs. 9-11)
 tactile        TorqueMap at x_d with m_hat; m_hat from a KalmanMassEstimator fed the
-               sensor values and a SensorMap at the measured x (eqs. 14, 10-11)
+               sensor values and the sensor model at the measured x (eqs. 14, 10-11)
 direct         DirectMap (x_d, s) -> tau, no inference (sec. 5)
 oracle         OracleFeedforward: Drake's inverse dynamics with the true object
 =============  ==================================================================
 
 The Kalman filter's observation of step k (applied torque tau_k, or the sensor reading
-at its end) is paired with the measured sample x_k of that step (StepMeasurement); its
-estimate feeds the feed-forward from the next step on.
+at its end) is paired with the measured sample x_k of that step (the step measurement);
+its estimate feeds the feed-forward from the next step on.
+
+Speed (benchmarks/step_cost.py; each Python callback in the 1 ms loop costs ~10 us plus
+several times its own memory traffic, benchmarks/python_floor.py): everything that needs
+no Python per step is built from Drake primitives, with the same arithmetic as the
+LeafSystems (bit for bit; tests/ compare them):
+
+* the PD without integral term (``add_composite_controller(ki=None)``): stateless, so
+  the simulator does no continuous integration;
+* the tactile readout (``make_tactile_readout``) and the step measurement
+  (``make_step_measurement``) instead of the TactileSensor / StepMeasurement LeafSystems
+  (which data collection uses);
+* the TorqueMap at x_d: x_d is known in advance, so g(x_d), h(x_d) are computed per step
+  before the run and g + m h played back (``make_planned_torque_map``);
+* the measured-x map of the estimating strategies is evaluated inside the Kalman update
+  (``KalmanMassEstimator(observation_model=...)``): one callback a step for the filter.
+
+Python left in the loop: the Kalman update (dynamics, tactile), the DirectMap (direct),
+the OracleFeedforward (oracle).
 """
 
 from dataclasses import dataclass
@@ -29,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, LogVectorOutput, Multiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_tactile.config import ControlConfig, PidConfig, SceneConfig
@@ -40,10 +58,9 @@ from drake_tactile.systems.composite import add_composite_controller
 from drake_tactile.systems.direct_map import DirectMap
 from drake_tactile.systems.kalman import KalmanMassEstimator
 from drake_tactile.systems.oracle import OracleFeedforward
-from drake_tactile.systems.sensor_map import SensorMap
-from drake_tactile.systems.step_measurement import StepMeasurement
-from drake_tactile.systems.tactile import TactileSensor
-from drake_tactile.systems.torque_map import TorqueMap
+from drake_tactile.systems.step_measurement import initialize_step_measurement, make_step_measurement
+from drake_tactile.systems.tactile import make_tactile_readout
+from drake_tactile.systems.torque_map import make_planned_torque_map
 from drake_tactile.trajectories import JointTrajectory
 
 STRATEGIES = ("pid_low_gain", "fixed_mass", "dynamics", "tactile", "direct", "oracle")
@@ -90,11 +107,27 @@ class TestRig:
     scene: Scene
     jt: JointTrajectory
     loggers: dict
-    """VectorLogSinks: ``state`` (plant), ``tau`` (applied), ``x_desired``, ``s``,
-    and ``mass_hat``/``mass_var`` for the estimating strategies."""
+    """VectorLogSinks: ``state`` (plant), ``tau`` (applied), ``s``, and
+    ``mass_estimate`` (rows m_hat, Q) for the estimating strategies."""
     composite: object
-    measurement: StepMeasurement
+    measurement: object | None
+    """The step measurement (a ``make_step_measurement`` diagram; estimating strategies
+    only: nothing else reads it)."""
     kalman: KalmanMassEstimator | None = None
+    x_desired: np.ndarray | None = None
+    """The desired (q, v, a) the loop reads at t_k = k dt, rows k = 0 .. n_steps + 9."""
+
+
+def desired_samples(desired: TrajectorySource, time_step: float, n: int) -> np.ndarray:
+    """The ``desired`` source's output at t_k = k time_step, k = 0 .. n-1, shape (n, size):
+    evaluated through the system itself, so these are the very values it feeds the loop."""
+    ctx = desired.CreateDefaultContext()
+    port = desired.get_output_port()
+    out = np.empty((n, port.size()))
+    for k in range(n):
+        ctx.SetTime(k * time_step)
+        out[k] = port.Eval(ctx)
+    return out
 
 
 def mass_trajectory(masses: np.ndarray, time_step: float) -> PiecewisePolynomial:
@@ -133,61 +166,72 @@ def build_test_rig(
     n = len(scene.arm_joints)
 
     desired = builder.AddNamedSystem("desired", TrajectorySource(jt.traj, output_derivative_order=2))
-    desired_qv = builder.AddNamedSystem("desired_state", TrajectorySource(jt.traj, output_derivative_order=1))
+    # [q_d, v_d] for the PD: the first 2n entries of the same source (one spline evaluation
+    # a step instead of two; the same numbers as a second, first-order TrajectorySource).
+    desired_qv = builder.AddNamedSystem("desired_state", Demultiplexer([2 * n, n]))
+    builder.Connect(desired.get_output_port(), desired_qv.get_input_port())
     fraction = control.feedback_fraction_for(scene_config.task)
     kp, kd = fraction * np.asarray(pid.kp), fraction * np.asarray(pid.kd)
     ki = fraction * np.asarray(pid.ki) if strategy == "pid_low_gain" else None
     composite = add_composite_controller(builder, kp=kp, kd=kd, ki=ki, name="feedback", n=n)
     builder.Connect(plant.get_state_output_port(scene.arm), composite.estimated_state)
-    builder.Connect(desired_qv.get_output_port(), composite.desired_state)
+    builder.Connect(desired_qv.get_output_port(0), composite.desired_state)
     builder.Connect(composite.output, plant.get_actuation_input_port(scene.arm))
 
-    meas = builder.AddNamedSystem(
-        "step_measurement",
-        StepMeasurement(n_joints=n, time_step=dt, tau_noise_std=control.tau_noise_std, seed=seed, n_steps_max=n_steps + 10),
-    )
-    builder.Connect(plant.get_state_output_port(scene.arm), meas.GetInputPort("state"))
-    builder.Connect(composite.output, meas.GetInputPort("tau"))
+    meas = None
+    if strategy in ESTIMATING:
+        meas = builder.AddSystem(
+            make_step_measurement(n_joints=n, time_step=dt, tau_noise_std=control.tau_noise_std, seed=seed,
+                                  n_steps_max=n_steps + 10))
+        builder.Connect(plant.get_state_output_port(scene.arm), meas.GetInputPort("state"))
+        builder.Connect(plant.get_generalized_acceleration_output_port(scene.arm), meas.GetInputPort("acceleration"))
+        builder.Connect(composite.output, meas.GetInputPort("tau"))
     tactile = builder.AddNamedSystem(
         "tactile",
-        TactileSensor(scene.pad_rest, scene.pad_state_indices(), noise_std=control.sensor_noise_std,
-                      seed=seed + 7919, time_step=dt, noise_steps=n_steps + 10),
+        make_tactile_readout(scene.pad_rest, scene.pad_state_indices(), noise_std=control.sensor_noise_std,
+                             seed=seed + 7919, time_step=dt, noise_steps=n_steps + 10),
     )
     builder.Connect(plant.get_state_output_port(scene.gripper), tactile.get_input_port())
 
     kalman = None
     loggers = {}
+    # The desired (q, v, a) at every step: for the planned torque map and, instead of a
+    # logger, for the metrics (the very values the source gives at t_k).
+    x_desired = desired_samples(desired, dt, n_steps + 10)
     if strategy == "pid_low_gain":
         ff = builder.AddNamedSystem("no_feedforward", ConstantVectorSource(np.zeros(n)))
         builder.Connect(ff.get_output_port(), composite.feedforward)
-    elif strategy == "fixed_mass":
-        tmap = builder.AddNamedSystem("torque_map", TorqueMap(models.torque))
-        m_fixed = builder.AddNamedSystem("fixed_mass", ConstantVectorSource([control.fixed_mass]))
-        builder.Connect(desired.get_output_port(), tmap.x_port)
-        builder.Connect(m_fixed.get_output_port(), tmap.mass_port)
-        builder.Connect(tmap.tau_port, composite.feedforward)
-    elif strategy in ESTIMATING:
-        tmap = builder.AddNamedSystem("torque_map", TorqueMap(models.torque))
-        builder.Connect(desired.get_output_port(), tmap.x_port)
-        builder.Connect(tmap.tau_port, composite.feedforward)
-        if strategy == "dynamics":
-            obs_map = builder.AddNamedSystem("torque_map_measured", TorqueMap(models.torque))
-            observation = meas.GetOutputPort("tau")
+    elif strategy in ("fixed_mass",) + ESTIMATING:
+        # The TorqueMap at the desired x: x_d is a known function of time, so g(x_d), h(x_d)
+        # are computed per step before the run and tau = g + m h formed in Drake primitives.
+        tmap = builder.AddSystem(make_planned_torque_map(models.torque, x_desired, dt))
+        tmap.set_name("torque_map")
+        builder.Connect(tmap.GetOutputPort("tau"), composite.feedforward)
+        tmap_mass = tmap.GetInputPort("mass")
+        if strategy == "fixed_mass":
+            m_fixed = builder.AddNamedSystem("fixed_mass", ConstantVectorSource([control.fixed_mass]))
+            builder.Connect(m_fixed.get_output_port(), tmap_mass)
         else:
-            obs_map = builder.AddNamedSystem("sensor_map_measured", SensorMap(models.sensor))
-            observation = tactile.get_output_port()
-        builder.Connect(meas.GetOutputPort("x"), obs_map.x_port)
-        k = control.kalman
-        kalman = builder.AddNamedSystem(
-            "kalman", KalmanMassEstimator(obs_map.g_port.size(), time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega)
-        )
-        builder.Connect(observation, kalman.GetInputPort("observation"))
-        for name, port in (("g", obs_map.g_port), ("h", obs_map.h_port), ("variance", obs_map.variance_port)):
-            builder.Connect(port, kalman.GetInputPort(name))
-        builder.Connect(kalman.GetOutputPort("mass"), tmap.mass_port)
-        builder.Connect(kalman.GetOutputPort("mass"), obs_map.mass_port)
-        loggers["mass_hat"] = LogVectorOutput(kalman.GetOutputPort("mass"), builder, dt)
-        loggers["mass_var"] = LogVectorOutput(kalman.GetOutputPort("mass_variance"), builder, dt)
+            # The observation map at the measured x (a second TorqueMap, or a SensorMap) is
+            # evaluated inside the filter's update (KalmanMassEstimator observation_model):
+            # the same numbers as wiring the map's g, h, variance ports, one callback a step.
+            if strategy == "dynamics":
+                obs_model, observation = models.torque, meas.GetOutputPort("tau")
+            else:
+                obs_model, observation = models.sensor, tactile.get_output_port()
+            k = control.kalman
+            kalman = builder.AddNamedSystem(
+                "kalman", KalmanMassEstimator(obs_model.n_out, time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega,
+                                              observation_model=obs_model)
+            )
+            builder.Connect(observation, kalman.GetInputPort("observation"))
+            builder.Connect(meas.GetOutputPort("x"), kalman.GetInputPort("x"))
+            builder.Connect(kalman.GetOutputPort("mass"), tmap_mass)
+            # One logger for [m_hat, Q] (rows 0, 1).
+            estimate = builder.AddNamedSystem("mass_estimate", Multiplexer([1, 1]))
+            builder.Connect(kalman.GetOutputPort("mass"), estimate.get_input_port(0))
+            builder.Connect(kalman.GetOutputPort("mass_variance"), estimate.get_input_port(1))
+            loggers["mass_estimate"] = LogVectorOutput(estimate.get_output_port(0), builder, dt)
     elif strategy == "direct":
         dmap = builder.AddNamedSystem("direct_map", DirectMap(models.direct, n_x=3 * n, n_s=len(scene.pad_joints)))
         builder.Connect(desired.get_output_port(), dmap.x_port)
@@ -204,13 +248,12 @@ def build_test_rig(
 
     loggers["state"] = LogVectorOutput(plant.get_state_output_port(), builder, dt)
     loggers["tau"] = LogVectorOutput(composite.output, builder, dt)
-    loggers["x_desired"] = LogVectorOutput(desired.get_output_port(), builder, dt)
     loggers["s"] = LogVectorOutput(tactile.get_output_port(), builder, dt)
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
     diagram = builder.Build()
     diagram.set_name(f"{scene_config.task}_{strategy}")
-    return TestRig(strategy, diagram, Simulator(diagram), scene, jt, loggers, composite, meas, kalman)
+    return TestRig(strategy, diagram, Simulator(diagram), scene, jt, loggers, composite, meas, kalman, x_desired)
 
 
 def initialize_rig(rig: TestRig, mass: float, control: ControlConfig) -> None:
@@ -229,7 +272,9 @@ def initialize_rig(rig: TestRig, mass: float, control: ControlConfig) -> None:
     if rig.strategy == "pid_low_gain":
         ki = rig.composite.pid.get_Ki_vector()
         rig.composite.set_integral(context, tau_hold / ki)
-    rig.measurement.initialize(rig.measurement.GetMyMutableContextFromRoot(context), q0, np.zeros(len(q0)), tau_hold)
+    if rig.measurement is not None:
+        initialize_step_measurement(rig.measurement, rig.measurement.GetMyMutableContextFromRoot(context), q0,
+                                    np.zeros(len(q0)), tau_hold)
     if rig.kalman is not None:
         rig.kalman.set_initial(rig.kalman.GetMyMutableContextFromRoot(context), control.kalman.m0, control.kalman.Q0)
     for logger in rig.loggers.values():
