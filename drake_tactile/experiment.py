@@ -19,7 +19,6 @@ Metrics of a trial (``metrics.json``, documented in the README):
 import dataclasses
 import json
 import multiprocessing
-import os
 import platform
 import sys
 import time
@@ -175,8 +174,6 @@ def _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall):
     context = rig.simulator.get_context()
     logs = {k: lg.FindLog(context) for k, lg in rig.loggers.items()}
     # Logged at t_0 ... t_n: sample k+1 is the state after step k. Tracking uses t_1..t_n.
-    plant = rig.scene.plant
-    nq = plant.num_positions()
     state = logs["state"].data().T[1:n_steps + 1]
     arm_q = np.array([j.position_start() for j in rig.scene.arm_joints])
     kin = arm_kinematics(config.task)

@@ -52,8 +52,8 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from drake_tactile.config import ControlConfig, PidConfig, SceneConfig
 from drake_tactile.linear_in_mass import LinearInMassModel
-from drake_tactile.pid import hold_torque
-from drake_tactile.scene import Scene, build_scene, set_object_mass, settle
+from drake_tactile.scene import Scene, build_scene
+from drake_tactile.simulation import reset_to_rest
 from drake_tactile.systems.composite import add_composite_controller
 from drake_tactile.systems.direct_map import DirectMap
 from drake_tactile.systems.kalman import KalmanMassEstimator
@@ -260,15 +260,8 @@ def initialize_rig(rig: TestRig, mass: float, control: ControlConfig) -> None:
     """Resets ``rig`` to the start of a trial: the object at ``mass`` settled in the hand,
     the arm at rest at the trajectory's start pose, the step measurement latched there,
     the Kalman prior from ``control.kalman``, a low-gain PID's integral holding the arm."""
-    sim, scene = rig.simulator, rig.scene
-    context = sim.get_mutable_context()
-    rig.diagram.SetDefaultContext(context)
-    context.SetTime(0.0)
-    plant_context = scene.plant.GetMyMutableContextFromRoot(context)
-    set_object_mass(scene, plant_context, mass)
     q0 = rig.jt.q0()
-    settle(scene, plant_context, q0)
-    tau_hold = hold_torque(scene, plant_context)
+    context, _, tau_hold = reset_to_rest(rig.simulator, rig.scene, q0, mass, rig.loggers.values())
     if rig.strategy == "pid_low_gain":
         ki = rig.composite.pid.get_Ki_vector()
         rig.composite.set_integral(context, tau_hold / ki)
@@ -277,6 +270,4 @@ def initialize_rig(rig: TestRig, mass: float, control: ControlConfig) -> None:
                                     np.zeros(len(q0)), tau_hold)
     if rig.kalman is not None:
         rig.kalman.set_initial(rig.kalman.GetMyMutableContextFromRoot(context), control.kalman.m0, control.kalman.Q0)
-    for logger in rig.loggers.values():
-        logger.FindMutableLog(context).Clear()
-    sim.Initialize()
+    rig.simulator.Initialize()

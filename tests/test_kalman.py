@@ -18,7 +18,9 @@ def fix(system, context, y, g, h, var):
 
 
 def step(system, context):
-    """Apply one periodic discrete update in place; return (m, Q)."""
+    """Apply one periodic discrete update in place at the next tick t + dt (the t = 0
+    update is skipped by default); return (m, Q)."""
+    context.SetTime(context.get_time() + system.time_step)
     update = system.EvalUniquePeriodicDiscreteUpdate(context)
     for i in range(update.num_groups()):   # [m] and [Q]
         context.SetDiscreteState(i, update.get_vector(i).value())
@@ -58,13 +60,6 @@ def test_hand_recursion_three_steps():
         m, Q = step(system, context)
         assert m == pytest.approx(m_hand, rel=1e-13)
         assert Q == pytest.approx(Q_hand, rel=1e-13)
-
-
-def test_update_period():
-    for skip, offset in ((True, 2e-3), (False, 0.0)):
-        system = KalmanMassEstimator(2, time_step=2e-3, skip_first=skip)
-        attr = system.GetUniquePeriodicDiscreteUpdateAttribute()
-        assert (attr.period_sec(), attr.offset_sec()) == (2e-3, offset)
 
 
 def test_converges_and_matches_covariance_form():
@@ -119,6 +114,7 @@ def test_skip_first_in_simulation():
 def test_guards():
     system = KalmanMassEstimator(2)
     context = system.CreateDefaultContext()
+    context.SetTime(system.time_step)
     fix(system, context, [1.0, 1.0], [0.0, 0.0], [1.0, 1.0], [1.0, 0.0])
     with pytest.raises(RuntimeError, match="variance must be > 0"):
         system.EvalUniquePeriodicDiscreteUpdate(context)
@@ -130,6 +126,7 @@ def test_guards():
         system.EvalUniquePeriodicDiscreteUpdate(context)
     floored = KalmanMassEstimator(2, var_floor=1e-6)
     c2 = floored.CreateDefaultContext()
+    c2.SetTime(floored.time_step)
     fix(floored, c2, [1.0, 1.0], [0.0, 0.0], [1.0, 1.0], [1.0, np.nan])
     with pytest.raises(RuntimeError, match="non-finite variance"):
         floored.EvalUniquePeriodicDiscreteUpdate(c2)
@@ -249,3 +246,19 @@ def test_observation_model_size_mismatch():
     model, _ = _affine_model()
     with pytest.raises(ValueError, match="outputs"):
         KalmanMassEstimator(5, observation_model=model)
+
+
+def test_update_grid_is_the_plants_and_t0_is_skipped():
+    """The event sits on the plant's k dt grid (offset 0, not dt: (k+1) dt would differ from
+    k dt by a rounding error and split the simulator's steps); skip_first makes t = 0 a
+    no-op and skip_first=False updates there."""
+    for skip in (True, False):
+        system = KalmanMassEstimator(1, m0=0.0, Q0=1.0, Omega=0.0, skip_first=skip)
+        attr = system.GetUniquePeriodicDiscreteUpdateAttribute()
+        assert attr.period_sec() == system.time_step and attr.offset_sec() == 0.0
+        context = system.CreateDefaultContext()
+        fix(system, context, [2.0], [0.0], [1.0], [1.0])
+        update = system.EvalUniquePeriodicDiscreteUpdate(context)  # at t = 0
+        # one step with P = 1, info = 2: m = 2 / 2 = 1, Q = 1/2
+        assert (update.get_vector(0).value()[0], update.get_vector(1).value()[0]) == \
+            ((0.0, 1.0) if skip else (1.0, 0.5))

@@ -74,9 +74,7 @@ def test_ports_match_direct_call(setup):
 def test_batch_torques_equal_the_per_sample_torque(setup):
     # torques() (the post-hoc metric) must give torque() row by row, bit for bit.
     cfg, oracle, scene = setup
-    plant = scene.plant
     rng = np.random.default_rng(7)
-    ctx = plant.CreateDefaultContext()
     base = settled_state(cfg, np.array([0.2, 0.4, 1.0]), 0.02)
     n = 25
     X = base + rng.normal(size=(n, base.size)) * 1e-3

@@ -35,8 +35,9 @@ a periodic discrete update; the outputs are Drake state output ports (copied in
 C++, no Python callback). The outputs depend on the state only (no direct
 feedthrough), so the estimate can close a loop through the maps: the mass
 updated at t_k feeds the feed-forward torque computed at t_{k+1}.
-With ``skip_first`` the first update happens at t = time_step, not at t = 0
-(the step measurement has no completed step at t = 0).
+With ``skip_first`` the update at t = 0 is a no-op, so the first one to change the
+state is at t = time_step (the step measurement has no completed step at t = 0). The
+event itself sits on the plant's grid k dt (offset 0).
 
 Guards: a NaN input, an infinite observation, g or h, or a non-finite
 result raises RuntimeError; a variance <= 0 raises RuntimeError unless
@@ -47,8 +48,6 @@ estimate from below after each update (Q is unaffected).
 """
 
 import math
-from dataclasses import dataclass
-
 import numpy as np
 
 from pydrake.systems.framework import LeafSystem
@@ -123,10 +122,13 @@ class KalmanMassEstimator(LeafSystem):
 
         self._m_index = self.DeclareDiscreteState(np.array([float(m0)]))
         self._Q_index = self.DeclareDiscreteState(np.array([float(Q0)]))
+        # Offset 0 like the plant's own step (an offset of dt would put the update times
+        # (k+1) dt one rounding error away from the plant's k dt grid: measured, in 402 of
+        # 5000 steps the filter then ran just after the plant step and took the wrong
+        # sample). skip_first makes the t = 0 update a no-op instead.
+        self._skip_first = bool(skip_first)
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self.time_step,
-            offset_sec=self.time_step if skip_first else 0.0,
-            update=self._update)
+            period_sec=self.time_step, offset_sec=0.0, update=self._update)
 
         self.mass_port = self.DeclareStateOutputPort("mass", self._m_index)
         self.mass_variance_port = self.DeclareStateOutputPort(
@@ -146,6 +148,8 @@ class KalmanMassEstimator(LeafSystem):
         context.get_mutable_discrete_state(self._Q_index).SetAtIndex(0, float(Q0))
 
     def _update(self, context, discrete_state):
+        if self._skip_first and context.get_time() < 0.5 * self.time_step:
+            return  # the update's output starts as a copy of the state: no change
         m = context.get_discrete_state(self._m_index).GetAtIndex(0)
         Q = context.get_discrete_state(self._Q_index).GetAtIndex(0)
         y = self.observation_port.Eval(context)
