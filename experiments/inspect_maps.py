@@ -4,8 +4,9 @@
     python experiments/inspect_maps.py --task ball [--set learning.torque_excited_copies=0]
 
 Prints, per labelled torque map and test trajectory, the learned d tau_j / d vdot_j over
-the true one (median, min, max over 24 points), and for the direct map the learned
-d tau / d s_i over the pads' static physics. Models come from the cache (trained if
+the true one (median, min, max over 24 points); for the direct map the learned
+d tau / d s_i over the pads' static physics, and its nMSE on PID data of the test
+trajectories it was not trained on (e.g. the dumbbell's middle line). Models come from the cache (trained if
 missing, like run_diagram.py). The last line is one JSON object.
 """
 
@@ -18,6 +19,7 @@ import numpy as np
 from drake_tactile.config import ExperimentConfig, apply_override
 from drake_tactile.data import load_dataset
 from drake_tactile.experiment import collection_configs, prepare_models, resolve
+from drake_tactile.learning import nmse
 from drake_tactile.map_checks import inertia_identification, sensor_gain_check
 
 
@@ -25,7 +27,9 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", default="ball", choices=["ball", "dumbbell"])
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override (repeatable)")
-    p.add_argument("--no-direct", action="store_true", help="skip the direct map's sensor-gain check")
+    p.add_argument("--no-direct", action="store_true", help="skip the direct map's checks")
+    p.add_argument("--masses", default="0.01,0.03,0.05",
+                   help="contexts of the held-out-trajectory PID data (direct map generalisation)")
     args = p.parse_args()
     cfg = ExperimentConfig(task=args.task)
     for assignment in args.set:
@@ -54,6 +58,17 @@ def main() -> None:
                                                        "max": r.max(0).tolist()}
             print(f"direct map, trajectory {tr:g}: learned/physical d tau/d s per pad, median "
                   f"{np.round(np.median(r, 0), 2).tolist()}", file=sys.stderr)
+        # Generalisation: PID data on the test trajectories the map was not trained on.
+        masses = [float(m) for m in args.masses.split(",")]
+        out["direct_nmse_untrained_trajectories"] = {}
+        for tr in [t for t in cfg.test_trajectories if t not in cfg.training_trajectories]:
+            ds = load_dataset(cfg.task, masses, [tr], collection_configs(cfg), progress=False)
+            X = np.vstack([ds.xs(i) for i in range(len(masses))])
+            Y = np.vstack([c["tau"] for c in ds.contexts])
+            err = nmse(Y, models.direct.predict(X)).tolist()
+            out["direct_nmse_untrained_trajectories"][f"traj{tr:g}"] = err
+            print(f"direct map on trajectory {tr:g} (not trained on; PID data at masses {masses}): nMSE "
+                  f"{np.round(err, 4).tolist()}", file=sys.stderr)
     print(json.dumps(out))
 
 
