@@ -1,0 +1,58 @@
+"""The ball task's estimating pathways on the full data (slow: uses/fills the .cache).
+
+The paper's claim (Figs. 7-11): with the mass falling 0.03 -> 0, composite control with the
+mass inferred from torques or from tactile sensors tracks close to exact inverse dynamics
+and far better than the wrong fixed mass. The bounds are set from physics, not from our
+own runs: the estimate must reach the paper's aim (mass nMSE <= 0.01) and the hand must stay
+within 1 mm, where a wrong mass (0.03 throughout) costs several mm.
+
+And the finding behind the excited training copies: with the paper's data alone
+(``*_excited_copies = 0``) the torque map's d tau / d vdot is far below the mass matrix
+and the dynamics pathway cannot estimate the mass (nMSE > 1: worse than no estimate).
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from drake_tactile.config import ExperimentConfig
+from drake_tactile.experiment import prepare_models, resolve, run_test_trial
+from drake_tactile.map_checks import inertia_identification
+
+pytestmark = pytest.mark.slow
+
+
+def _config(copies: int) -> ExperimentConfig:
+    cfg = ExperimentConfig(task="ball", strategies=["dynamics", "tactile"])
+    cfg.learning.torque_excited_copies = cfg.learning.sensor_excited_copies = copies
+    return resolve(cfg)
+
+
+@pytest.fixture(scope="module")
+def default_models():
+    cfg = _config(2)
+    return cfg, prepare_models(cfg, progress=False)[0]
+
+
+@pytest.mark.parametrize("strategy", ["dynamics", "tactile"])
+def test_estimated_mass_and_tracking_on_the_middle_eight(default_models, strategy):
+    cfg, models = default_models
+    rec, _ = run_test_trial(cfg, models, strategy, 0.95, 0)
+    assert rec["mass_nmse"] < 0.01
+    assert rec["ee_tracking_rmse_m"] < 1e-3
+
+
+def test_excited_data_identify_the_inertia(default_models):
+    cfg, models = default_models
+    r = inertia_identification(cfg, models.torque.reg2, 0.03, 0.95, n_points=12)
+    assert np.all(np.abs(np.median(r, axis=0) - 1.0) < 0.15)
+
+
+def test_paper_data_alone_fail_the_dynamics_pathway():
+    cfg = dataclasses.replace(_config(0), strategies=["dynamics"])
+    models = prepare_models(cfg, progress=False)[0]
+    r = inertia_identification(cfg, models.torque.reg2, 0.03, 0.95, n_points=12)
+    assert np.all(np.median(r, axis=0) < 0.5)
+    rec, _ = run_test_trial(cfg, models, "dynamics", 0.95, 0)
+    assert rec["mass_nmse"] > 1.0
