@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_tactile.config import ExperimentConfig, apply_override
+from drake_tactile.config import ExperimentConfig
 from drake_tactile.experiment import resolve
 from drake_tactile.map_checks import inertia_identification
 from drake_tactile.scene import build_scene, set_object_mass, settled_state
@@ -40,18 +40,3 @@ def test_inertia_ratio_of_the_true_mass_matrix(scale):
     cfg = resolve(ExperimentConfig(task="ball"))
     r = inertia_identification(cfg, MassMatrixMap(cfg, 0.03, scale), 0.03, 1.0, n_points=5)
     np.testing.assert_allclose(r, scale, rtol=1e-9)
-
-
-def test_apply_override():
-    cfg = ExperimentConfig()
-    apply_override(cfg, "learning.torque.init_D=30")
-    apply_override(cfg, "learning.torque_excited_copies=0")
-    apply_override(cfg, "data.excitation.freqs_hz=[3, 4]")
-    assert cfg.learning.torque.init_D == 30.0 and isinstance(cfg.learning.torque.init_D, float)
-    assert cfg.learning.torque_excited_copies == 0 and cfg.data.excitation.freqs_hz == [3, 4]
-    with pytest.raises(ValueError, match="no field 'nope'"):
-        apply_override(cfg, "learning.nope=1")
-    with pytest.raises(ValueError, match="expected int"):
-        apply_override(cfg, "trials=many")
-    with pytest.raises(ValueError, match="key=value"):
-        apply_override(cfg, "trials")

@@ -1,0 +1,28 @@
+"""config: dotted overrides and the per-map excited-copy counts."""
+
+import pytest
+
+from drake_tactile.config import ExperimentConfig, LearningConfig, apply_override
+
+
+def test_apply_override():
+    cfg = ExperimentConfig()
+    apply_override(cfg, "learning.torque.init_D=30")
+    apply_override(cfg, "learning.torque_excited_copies=0")
+    apply_override(cfg, "data.excitation.freqs_hz=[3, 4]")
+    assert cfg.learning.torque.init_D == 30.0 and isinstance(cfg.learning.torque.init_D, float)
+    assert cfg.learning.torque_excited_copies == 0 and cfg.data.excitation.freqs_hz == [3, 4]
+    with pytest.raises(ValueError, match="no field 'nope'"):
+        apply_override(cfg, "learning.nope=1")
+    with pytest.raises(ValueError, match="expected int"):
+        apply_override(cfg, "trials=many")
+    with pytest.raises(ValueError, match="key=value"):
+        apply_override(cfg, "trials")
+
+
+def test_excited_copies_per_map():
+    lc = LearningConfig()
+    assert (lc.excited_copies("torque"), lc.excited_copies("sensor"), lc.excited_copies("direct")) == (2, 2, 0)
+    lc.sensor_excited_copies = -1
+    with pytest.raises(ValueError, match="sensor_excited_copies"):
+        lc.excited_copies("sensor")
