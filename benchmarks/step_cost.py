@@ -2,6 +2,7 @@
 """Per-step cost of each strategy's test diagram against the plant alone (one run, ratios).
 
     python benchmarks/step_cost.py [--task ball] [--steps 2000] [--repeats 3]
+    python benchmarks/step_cost.py --strategies dynamics,tactile --set control.estimator=linearized
 
 Every diagram advances in 1 ms chunks with the mass schedule applied between chunks, as a
 test trial does (drake_tactile.simulation.run_trial). Baselines: the plant alone (arm
@@ -17,7 +18,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_tactile.config import ExperimentConfig
+from drake_tactile.config import ExperimentConfig, apply_override
 from drake_tactile.experiment import mass_schedule, prepare_models, resolve
 from drake_tactile.pid import hold_torque
 from drake_tactile.scene import build_scene, set_object_mass, settle
@@ -41,8 +42,19 @@ def main() -> None:
     p.add_argument("--task", default="ball")
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="config override, e.g. control.estimator=linearized (repeatable)")
+    p.add_argument("--strategies", help="comma-separated subset (default: all of the task's)")
     args = p.parse_args()
-    cfg = resolve(ExperimentConfig(task=args.task))
+    cfg = ExperimentConfig(task=args.task)
+    for assignment in args.set:
+        try:
+            apply_override(cfg, assignment)
+        except ValueError as err:
+            raise SystemExit(f"--set: {err}") from None
+    if args.strategies:
+        cfg.strategies = [x.strip() for x in args.strategies.split(",") if x.strip()]
+    cfg = resolve(cfg)
     models, _ = prepare_models(cfg, progress=False)
     jt = joint_trajectory(cfg.task, cfg.test_trajectories[-1], cfg.trajectory)
     n = min(args.steps, jt.n_steps)

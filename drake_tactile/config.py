@@ -94,6 +94,11 @@ def apply_override(config, assignment: str) -> None:
     old = getattr(obj, leaf)
     if isinstance(old, float) and isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
+    if isinstance(old, float) and isinstance(value, str):  # YAML 1.1 reads "1e-12" as a string
+        try:
+            value = float(value)
+        except ValueError:
+            pass
     if old is not None and not isinstance(value, type(old)) and not (isinstance(old, list) and isinstance(value, list)):
         raise ValueError(f"{key}: expected {type(old).__name__}, got {value!r}")
     setattr(obj, leaf, value)
@@ -293,6 +298,11 @@ class ControlConfig:
     filter's Sigma: the model error off the training manifold that LWPR's bound misses."""
     sensor_model_std: float = 0.0
     """The same floor [m] for the sensor maps."""
+    estimator: str = "exact"
+    """The Kalman mass estimator of ``dynamics`` and ``tactile``: ``exact`` evaluates the
+    learned map at the measured sample every step (the paper; one Python callback a step),
+    ``linearized`` expands it to first order about the planned path and runs in C++
+    (systems/linearized_kalman.py; several times cheaper a step)."""
 
     def feedback_fraction_for(self, task: str) -> float:
         if self.feedback_fraction >= 0:

@@ -125,6 +125,20 @@ class LinearInMassModel:
         g = y1 - self.m1 * h
         return g, h, c1, c2
 
+    def jacobians(self, x):
+        """(dg/dx, dh/dx) at x, each (n_out, n_in), from the regressors' analytic
+        Jacobians (``predict_J``, as LWPR's): dh = (dy2 - dy1)/(m2 - m1), dg = dy1 - m1 dh."""
+        x = np.asarray(x, dtype=float).ravel()
+        if x.size != self.n_in:
+            raise ValueError(f"x must have {self.n_in} entries, got {x.size}")
+        J = []
+        for reg in (self.reg1, self.reg2):
+            if not hasattr(reg, "predict_J"):
+                raise ValueError("jacobians() needs regressors with predict_J(x) -> (y, J)")
+            J.append(np.asarray(reg.predict_J(x)[1], dtype=float).reshape(self.n_out, self.n_in))
+        Jh = (J[1] - J[0]) / (self.m2 - self.m1)
+        return J[0] - self.m1 * Jh, Jh
+
     def variance_from_conf(self, c1, c2, m):
         """Sigma diagonal at mass m from the two confidence bounds (module doc)."""
         lam = (float(m) - self.m1) / (self.m2 - self.m1)

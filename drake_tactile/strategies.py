@@ -57,6 +57,7 @@ from drake_tactile.simulation import reset_to_rest
 from drake_tactile.systems.composite import add_composite_controller
 from drake_tactile.systems.direct_map import DirectMap
 from drake_tactile.systems.kalman import KalmanMassEstimator
+from drake_tactile.systems.linearized_kalman import make_linearized_kalman, set_initial_linearized
 from drake_tactile.systems.oracle import OracleFeedforward
 from drake_tactile.systems.step_measurement import initialize_step_measurement, make_step_measurement
 from drake_tactile.systems.tactile import make_tactile_readout
@@ -113,7 +114,8 @@ class TestRig:
     measurement: object | None
     """The step measurement (a ``make_step_measurement`` diagram; estimating strategies
     only: nothing else reads it)."""
-    kalman: KalmanMassEstimator | None = None
+    kalman: object | None = None
+    """The mass estimator: a KalmanMassEstimator, or the linearised filter's Diagram."""
     x_desired: np.ndarray | None = None
     """The desired (q, v, a) the loop reads at t_k = k dt, rows k = 0 .. n_steps + 9."""
 
@@ -220,10 +222,14 @@ def build_test_rig(
             else:
                 obs_model, observation = models.sensor, tactile.get_output_port()
             k = control.kalman
-            kalman = builder.AddNamedSystem(
-                "kalman", KalmanMassEstimator(obs_model.n_out, time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega,
-                                              observation_model=obs_model)
-            )
+            if control.estimator == "exact":
+                kalman = KalmanMassEstimator(obs_model.n_out, time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega,
+                                             observation_model=obs_model)
+            elif control.estimator == "linearized":
+                kalman = make_linearized_kalman(obs_model, x_desired, dt, k.Omega)
+            else:
+                raise ValueError(f"unknown control.estimator {control.estimator!r}; valid: exact, linearized")
+            kalman = builder.AddNamedSystem("kalman", kalman)
             builder.Connect(observation, kalman.GetInputPort("observation"))
             builder.Connect(meas.GetOutputPort("x"), kalman.GetInputPort("x"))
             builder.Connect(kalman.GetOutputPort("mass"), tmap_mass)
@@ -269,5 +275,9 @@ def initialize_rig(rig: TestRig, mass: float, control: ControlConfig) -> None:
         initialize_step_measurement(rig.measurement, rig.measurement.GetMyMutableContextFromRoot(context), q0,
                                     np.zeros(len(q0)), tau_hold)
     if rig.kalman is not None:
-        rig.kalman.set_initial(rig.kalman.GetMyMutableContextFromRoot(context), control.kalman.m0, control.kalman.Q0)
+        kalman_context = rig.kalman.GetMyMutableContextFromRoot(context)
+        if isinstance(rig.kalman, KalmanMassEstimator):
+            rig.kalman.set_initial(kalman_context, control.kalman.m0, control.kalman.Q0)
+        else:
+            set_initial_linearized(rig.kalman, kalman_context, control.kalman.m0, control.kalman.Q0)
     rig.simulator.Initialize()

@@ -10,6 +10,8 @@ def test_apply_override():
     apply_override(cfg, "learning.torque.init_D=30")
     apply_override(cfg, "learning.torque_excited_copies=0")
     apply_override(cfg, "data.excitation.freqs_hz=[3, 4]")
+    apply_override(cfg, "control.kalman.Q0=1e-12")  # YAML 1.1 would read a string
+    assert cfg.control.kalman.Q0 == 1e-12
     assert cfg.learning.torque.init_D == 30.0 and isinstance(cfg.learning.torque.init_D, float)
     assert cfg.learning.torque_excited_copies == 0 and cfg.data.excitation.freqs_hz == [3, 4]
     with pytest.raises(ValueError, match="no field 'nope'"):

@@ -35,3 +35,22 @@ def test_quick_run_writes_metrics(task, tmp_path):
     assert (out / "diagrams" / f"{task}_dynamics.dot").is_file()
     assert any(out.glob("fig*.png"))
     assert "strategy" in proc.stdout  # the summary table ends the run
+
+
+def test_quick_run_with_the_linearized_estimator(tmp_path):
+    # The C++ linearised filter wired into both estimating strategies: the run completes and
+    # tracks about as well as the exact filter on the same short trial (a filter left at
+    # its prior, 0.0175 against the true ~0.03, would track several times worse).
+    runs = {}
+    for estimator in ("exact", "linearized"):
+        out = tmp_path / estimator
+        proc = subprocess.run([sys.executable, str(REPO / "experiments" / "run_diagram.py"), "--task", "ball", "--quick",
+                               "--strategies", "dynamics,tactile", "--set", f"control.estimator={estimator}",
+                               "--out", str(out)], capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        runs[estimator] = {r["strategy"]: r for r in json.loads((out / "metrics.json").read_text())["trials"]}
+    for s in ("dynamics", "tactile"):
+        exact, lin = runs["exact"][s], runs["linearized"][s]
+        assert math.isfinite(lin["mass_nmse"])
+        assert lin["ee_tracking_rmse_m"] < 2.0 * exact["ee_tracking_rmse_m"]
+        assert lin["mass_nmse"] < 10.0 * exact["mass_nmse"] + 1e-3
