@@ -139,6 +139,23 @@ class LinearInMassModel:
         Jh = (J[1] - J[0]) / (self.m2 - self.m1)
         return J[0] - self.m1 * Jh, Jh
 
+    def components_batch(self, X):
+        """(g, h, c1, c2) at the rows of X (n, n_in), each (n, n_out): one batched
+        prediction per regressor (equal to :meth:`components` row by row up to rounding)."""
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        (y1, c1), (y2, c2) = (tuple(np.asarray(a, dtype=float).reshape(len(X), self.n_out)
+                                    for a in reg.predict(X, return_conf=True)) for reg in (self.reg1, self.reg2))
+        h = (y2 - y1) / (self.m2 - self.m1)
+        return y1 - self.m1 * h, h, c1, c2
+
+    def jacobians_batch(self, X):
+        """(dg/dx, dh/dx) at the rows of X, each (n, n_out, n_in) (batched ``predict_J``)."""
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        J1, J2 = (np.asarray(reg.predict_J(X)[1], dtype=float).reshape(len(X), self.n_out, self.n_in)
+                  for reg in (self.reg1, self.reg2))
+        Jh = (J2 - J1) / (self.m2 - self.m1)
+        return J1 - self.m1 * Jh, Jh
+
     def variance_from_conf(self, c1, c2, m):
         """Sigma diagonal at mass m from the two confidence bounds (module doc)."""
         lam = (float(m) - self.m1) / (self.m2 - self.m1)

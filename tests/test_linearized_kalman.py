@@ -30,6 +30,11 @@ class Quadratic:
         return (Y, np.tile(self.c, (len(X), 1))) if return_conf else Y
 
     def predict_J(self, x):
+        """LWPR's convention: one sample (n_in,) -> (y, J); rows (n, n_in) -> stacked."""
+        x = np.asarray(x, dtype=float)
+        if x.ndim == 2:
+            pairs = [self.predict_J(r) for r in x]
+            return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
         return self._y(x), self.A + 2.0 * np.outer(self.q, x)
 
 
@@ -113,3 +118,15 @@ def test_model_jacobians_match_finite_differences():
         gm, hm = model.components(x - e)[:2]
         np.testing.assert_allclose(Jg[:, i], (gp - gm) / (2 * eps), rtol=1e-6, atol=1e-7)
         np.testing.assert_allclose(Jh[:, i], (hp - hm) / (2 * eps), rtol=1e-6, atol=1e-5)
+
+
+def test_batched_components_and_jacobians_equal_the_single_sample_ones():
+    model = _model(0.3, 5)
+    X = np.random.default_rng(5).normal(size=(7, 9))
+    g, h, c1, c2 = model.components_batch(X)
+    G, H = model.jacobians_batch(X)
+    for k, x in enumerate(X):
+        for a, b in zip((g[k], h[k], c1[k], c2[k]), model.components(x)):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
+        for a, b in zip((G[k], H[k]), model.jacobians(x)):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)

@@ -25,6 +25,8 @@ Ports: inputs ``observation`` (n_obs), ``x`` (n_in, the measured sample); output
 ``mass`` and ``mass_variance`` (1 each, from state, no direct feedthrough).
 """
 
+import hashlib
+
 import numpy as np
 from pydrake.symbolic import MakeVectorVariable, Variable
 from pydrake.systems.framework import DiagramBuilder
@@ -32,18 +34,34 @@ from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVecto
 from pydrake.trajectories import PiecewisePolynomial
 
 
+_PLAN_CACHE: dict = {}
+
+
 def plan_coefficients(model, x_plan):
     """Per-step coefficient rows along ``x_plan`` (n_steps, n_in): for row k, the
-    concatenation [x_d, g, G (row-major), h, H (row-major), c1^2, c2^2] at x_plan[k]."""
+    concatenation [x_d, g, G (row-major), h, H (row-major), c1^2, c2^2] at x_plan[k].
+
+    Memoised per (model object, plan) in the process (~0.3-0.8 s to compute; a test run's
+    trials of one trajectory share it)."""
     X = np.atleast_2d(np.asarray(x_plan, dtype=float))
     if X.shape[1] != model.n_in:
         raise ValueError(f"x_plan must have shape (n, {model.n_in}), got {X.shape}")
-    rows = []
-    for x in X:
-        g, h, c1, c2 = model.components(x)
-        G, H = model.jacobians(x)
-        rows.append(np.concatenate([x, g, G.ravel(), h, H.ravel(), c1 * c1, c2 * c2]))
-    return np.array(rows)
+    key = (id(model), X.shape, hashlib.sha1(X.tobytes()).hexdigest())
+    cached = _PLAN_CACHE.get(key)
+    if cached is not None and cached[0] is model:
+        return cached[1]
+    if len(_PLAN_CACHE) >= 16:
+        _PLAN_CACHE.clear()
+    table = _plan_coefficients(model, X)
+    _PLAN_CACHE[key] = (model, table)
+    return table
+
+
+def _plan_coefficients(model, X):
+    g, h, c1, c2 = model.components_batch(X)
+    G, H = model.jacobians_batch(X)
+    n = len(X)
+    return np.hstack([X, g, G.reshape(n, -1), h, H.reshape(n, -1), c1 * c1, c2 * c2])
 
 
 def _update_expressions(n_in, n_out, m1, m2, noise_var, Omega):
