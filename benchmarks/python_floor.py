@@ -29,9 +29,8 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_tactile.config import ExperimentConfig
 from drake_tactile.experiment import mass_schedule, resolve
-from drake_tactile.pid import hold_torque
-from drake_tactile.scene import build_scene, set_object_mass, settle
-from drake_tactile.simulation import run_trial
+from drake_tactile.scene import build_scene
+from drake_tactile.simulation import reset_to_rest, run_trial
 from drake_tactile.trajectories import joint_trajectory
 
 
@@ -101,13 +100,8 @@ def main() -> None:
     times = {v: [] for v in variants}
     for _ in range(args.repeats):
         for v, (scene, diagram, sim, src) in rigs.items():
-            ctx = sim.get_mutable_context()
-            diagram.SetDefaultContext(ctx)
-            ctx.SetTime(0.0)
-            pc = scene.plant.GetMyMutableContextFromRoot(ctx)
-            set_object_mass(scene, pc, masses[0])
-            settle(scene, pc, jt.q0())
-            src.get_mutable_source_value(src.GetMyMutableContextFromRoot(ctx)).SetFromVector(hold_torque(scene, pc))
+            ctx, _, tau_hold = reset_to_rest(sim, scene, jt.q0(), masses[0])
+            src.get_mutable_source_value(src.GetMyMutableContextFromRoot(ctx)).SetFromVector(tau_hold)
             sim.Initialize()
             t0 = time.perf_counter()
             run_trial(sim, scene, n_steps, lambda k, t: masses[k])

@@ -18,11 +18,10 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_tactile.config import ExperimentConfig, apply_override
+from drake_tactile.config import ExperimentConfig, apply_cli_overrides
 from drake_tactile.experiment import mass_schedule, prepare_models, resolve
-from drake_tactile.pid import hold_torque
-from drake_tactile.scene import build_scene, set_object_mass, settle
-from drake_tactile.simulation import run_trial
+from drake_tactile.scene import build_scene
+from drake_tactile.simulation import reset_to_rest, run_trial
 from drake_tactile.strategies import build_test_rig, initialize_rig
 from drake_tactile.trajectories import joint_trajectory
 
@@ -47,11 +46,7 @@ def main() -> None:
     p.add_argument("--strategies", help="comma-separated subset (default: all of the task's)")
     args = p.parse_args()
     cfg = ExperimentConfig(task=args.task)
-    for assignment in args.set:
-        try:
-            apply_override(cfg, assignment)
-        except ValueError as err:
-            raise SystemExit(f"--set: {err}") from None
+    apply_cli_overrides(cfg, args.set)
     if args.strategies:
         cfg.strategies = [x.strip() for x in args.strategies.split(",") if x.strip()]
     cfg = resolve(cfg)
@@ -67,13 +62,8 @@ def main() -> None:
     sim = Simulator(diagram)
 
     def reset_plant():
-        ctx = sim.get_mutable_context()
-        diagram.SetDefaultContext(ctx)
-        ctx.SetTime(0.0)
-        pc = scene.plant.GetMyMutableContextFromRoot(ctx)
-        set_object_mass(scene, pc, masses[0])
-        settle(scene, pc, jt.q0())
-        scene.plant.get_actuation_input_port(scene.arm).FixValue(pc, hold_torque(scene, pc))
+        _, pc, tau_hold = reset_to_rest(sim, scene, jt.q0(), masses[0])
+        scene.plant.get_actuation_input_port(scene.arm).FixValue(pc, tau_hold)
         sim.Initialize()
 
     results = {"plant_alone": _time(sim, scene, n, masses, args.repeats, reset_plant)}

@@ -104,12 +104,22 @@ def apply_override(config, assignment: str) -> None:
     setattr(obj, leaf, value)
 
 
+def apply_cli_overrides(config, assignments) -> None:
+    """For command-line tools' ``--set key=value`` options: :func:`apply_override` for each;
+    a bad one exits the program with its message (SystemExit)."""
+    for assignment in assignments:
+        try:
+            apply_override(config, assignment)
+        except ValueError as err:
+            raise SystemExit(f"--set: {err}") from None
+
+
 def replace(config: C, **changes) -> C:
     """``dataclasses.replace`` re-exported for convenience."""
     return dataclasses.replace(config, **changes)
 
 
-__all__ = ["TASKS", "SceneConfig", "load_config", "dump_config", "config_hash", "apply_override", "replace", "field"]
+__all__ = ["TASKS", "SceneConfig", "load_config", "dump_config", "config_hash", "apply_override", "apply_cli_overrides", "replace", "field"]
 
 
 # ---------------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ import sys
 
 import numpy as np
 
-from drake_tactile.config import ExperimentConfig, apply_override
+from drake_tactile.config import ExperimentConfig, apply_cli_overrides
 from drake_tactile.data import load_dataset
 from drake_tactile.experiment import collection_configs, prepare_models, resolve
 from drake_tactile.learning import nmse
@@ -32,11 +32,7 @@ def main() -> None:
                    help="contexts of the held-out-trajectory PID data (direct map generalisation)")
     args = p.parse_args()
     cfg = ExperimentConfig(task=args.task)
-    for assignment in args.set:
-        try:
-            apply_override(cfg, assignment)
-        except ValueError as err:
-            raise SystemExit(f"--set: {err}") from None
+    apply_cli_overrides(cfg, args.set)
     cfg.strategies = ["dynamics"] + ([] if args.no_direct else ["direct"])
     cfg = resolve(cfg)
     models, _ = prepare_models(cfg)

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 
-from drake_tactile.config import TASKS, ExperimentConfig, apply_override, load_config
+from drake_tactile.config import TASKS, ExperimentConfig, apply_cli_overrides, load_config
 from drake_tactile.experiment import run_experiment, summary_table
 
 REPO = Path(__file__).resolve().parent.parent
@@ -46,11 +46,7 @@ def main(argv=None) -> int:
         config.data.max_steps = 800
         for params in (config.learning.torque, config.learning.sensor, config.learning.direct):
             params.n_epochs = 1
-    for assignment in args.set:
-        try:
-            apply_override(config, assignment)
-        except ValueError as err:
-            raise SystemExit(f"--set: {err}") from None
+    apply_cli_overrides(config, args.set)
     if args.strategies:
         config.strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
     if args.trials is not None:
