@@ -453,10 +453,6 @@ class Dataset:
         """Sensor-augmented input (q, v, vdot, s) of context i, (N, 14)."""
         return np.hstack([self.x(i), self.contexts[i]["s"]])
 
-    def stacked(self) -> dict:
-        """All contexts concatenated (e.g. the direct map's unlabelled 12 contexts)."""
-        return {k: np.concatenate([c[k] for c in self.contexts]) for k in ARRAYS}
-
 
 def load_dataset(task: str, masses, trajectories=None, configs: CollectionConfigs | None = None, *,
                  copies: int = 0, cache_dir=None, progress: bool = True) -> Dataset:
