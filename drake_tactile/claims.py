@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from drake_tactile.artifacts import strict_json_dumps
 
@@ -382,6 +383,35 @@ def evaluate_claims(metrics: dict) -> dict:
                            _entry(claim, NOT_MEASURED, "no undisturbed trials in this run"))
     return {"task": task, "split": metrics.get("split", "test"), "config_hash": metrics.get("config_hash"),
             "claims": entries}
+
+
+def pushed_trials(cells: list[dict]) -> list[dict]:
+    """The trial records with a non-zero push from sweep cell records
+    (``OUT/cells/*.json`` of experiments/sweep.py), each with the cell's ``seed``."""
+    out = []
+    for cell in cells:
+        for r in cell.get("trials", []):
+            d = r.get("disturbance") or {}
+            if any(float(f) != 0.0 for f in d.get("force_N", [])):
+                out.append({**r, "seed": cell.get("seed")})
+    return out
+
+
+def cell_config(cell: dict) -> dict:
+    """A sweep cell record's resolved config (saved as YAML text) as a dict."""
+    cfg = cell.get("config") or {}
+    return yaml.safe_load(cfg) if isinstance(cfg, str) else cfg
+
+
+def with_pushes(metrics: dict, cells: list[dict]) -> dict:
+    """``metrics`` with the pushed trials of sweep ``cells`` added (for C6); every cell must be
+    of the run's task."""
+    task = metrics["task"]
+    for cell in cells:
+        cfg = cell_config(cell)
+        if cfg.get("task") != task:
+            raise ValueError(f"push cell {cell.get('cell_id')} is of task {cfg.get('task')!r}, the run of {task!r}")
+    return {**metrics, "trials": list(metrics["trials"]) + pushed_trials(cells)}
 
 
 def _rounded(x):

@@ -103,12 +103,61 @@ def plot_hinge(out_dir: Path, metrics: dict, fname: str = "hinge_angle.png") -> 
     return _save(fig, out_dir / fname)
 
 
+def trailing_rms(x: np.ndarray, window: int) -> np.ndarray:
+    """RMS of ``x`` over the last ``window`` samples up to and including each one (over the
+    samples there are, for the first ``window - 1``)."""
+    if window < 1:
+        raise ValueError(f"window must be >= 1, got {window}")
+    c = np.concatenate([[0.0], np.cumsum(np.asarray(x, dtype=float) ** 2)])
+    i = np.arange(1, len(c))
+    lo = np.maximum(i - window, 0)
+    return np.sqrt((c[i] - c[lo]) / (i - lo))
+
+
+def plot_tracking_error(out_dir: Path, metrics: dict, fname: str = "tracking_error.png", window: int = 50) -> Path | None:
+    """Hand error |p - p_d| [mm] over time, one panel per trajectory, one line per strategy:
+    the mean over the ok trials of the error's trailing RMS over ``window`` steps (log
+    scale), shaded between the trials' smallest and largest."""
+    ok = [r for r in metrics["trials"] if r.get("status", "ok") == "ok"]
+    if not ok:
+        return None
+    trajectories = sorted({r["trajectory"] for r in ok})
+    strategies = [s for s in REGISTRY if any(r["strategy"] == s for r in ok)]
+    fig, axes = plt.subplots(len(trajectories), 1, figsize=(8, 2.6 * len(trajectories)), squeeze=False, sharex=True)
+    for ax, tr in zip(axes[:, 0], trajectories):
+        for s in strategies:
+            curves, t = [], None
+            for r in ok:
+                if r["strategy"] != s or r["trajectory"] != tr:
+                    continue
+                d = _trace(out_dir, s, tr, r["trial"])
+                if d is None:
+                    continue
+                curves.append(1e3 * trailing_rms(np.linalg.norm(d["p"] - d["p_d"], axis=1), window))
+                t = d["t"]
+            if not curves:
+                continue
+            c = np.vstack(curves)
+            spec = REGISTRY[s]
+            ax.plot(t, c.mean(axis=0), color=spec.color, ls=spec.linestyle, lw=1, label=spec.label or s)
+            if len(curves) > 1:
+                ax.fill_between(t, c.min(axis=0), c.max(axis=0), color=spec.color, alpha=0.2, lw=0)
+        ax.set_yscale("log")
+        ax.set_ylabel("hand error [mm]")
+        ax.set_title(f"trajectory {tr:g}: trailing RMS over {window} steps, mean over trials (band: min-max)", fontsize=8)
+        ax.grid(True, which="major", alpha=0.3)
+    axes[-1, 0].set_xlabel("time [s]")
+    axes[0, 0].legend(fontsize=6, ncol=4)
+    return _save(fig, out_dir / fname)
+
+
 def plot_results(out_dir) -> list[Path]:
     """All figures of a results folder; returns the files written."""
     out_dir = Path(out_dir)
     metrics = json.loads((out_dir / "metrics.json").read_text())
     written = []
     written.append(plot_inertial_estimates(out_dir, metrics))
+    written.append(plot_tracking_error(out_dir, metrics))
     if metrics["task"] == "ball":
         written += [plot_mass_estimates(out_dir, metrics, "dynamics", "fig07_09_mass_from_dynamics.png",
                                         "Mass inferred from joint torques (paper Figs. 7, 9)"),

@@ -603,6 +603,15 @@ def read_results_table(path) -> list[dict]:
 # ----------------------------------------------------------------------------- plots
 
 
+def _mean_sd(rows: list[dict], metric: str) -> tuple[float, float]:
+    """Mean of ``metric`` over ``rows`` (one per seed) and the sample s.d. over them; with
+    one row, the s.d. over that cell's trials (its ``_sd`` column)."""
+    vals = [r[metric] for r in rows]
+    if len(vals) > 1:
+        return float(np.mean(vals)), float(np.std(vals, ddof=1))
+    return float(vals[0]), float(rows[0].get(metric + SD_SUFFIX) or 0.0)
+
+
 def plot_sweep(out_dir) -> list[Path]:
     """``plots/<metric>_vs_<key>.png`` for every metric column of ``results.csv`` (except
     :data:`NOT_PLOTTED`) and every grid key of ``sweep.json``, drawn from the saved table:
@@ -645,14 +654,10 @@ def plot_sweep(out_dir) -> list[Path]:
                         pts = []
                         for i, x in enumerate(xs_table):
                             match = [r for r in sel if r[key] == x and tuple(r[k] for k in others) == combo]
-                            vals = [r[metric] for r in match]
-                            if vals:
-                                if len(vals) > 1:
-                                    sd = float(np.std(vals, ddof=1))
-                                else:  # one seed: the spread over the cell's trials
-                                    sd = match[0].get(metric + SD_SUFFIX) or 0.0
-                                pts.append((x if numeric else i, float(np.mean(vals)), sd))
-                                ys_all += vals
+                            if match:
+                                m, sd = _mean_sd(match, metric)
+                                pts.append((x if numeric else i, m, sd))
+                                ys_all += [r[metric] for r in match]
                         if not pts:
                             continue
                         px, pm, psd = map(np.array, zip(*pts))
@@ -680,6 +685,66 @@ def plot_sweep(out_dir) -> list[Path]:
             plt.close(fig)
             written.append(path)
     return written
+
+
+def plot_study(panels, path, *, title: str = "") -> Path:
+    """One figure of sweep results for a page: ``panels`` is a list of rows, each a list of
+    (sweep folder, metric, scale, y label) with one grid key per sweep; each panel has one
+    line per strategy (registry colours and styles): ``scale`` x the mean over seeds of the
+    metric (on the sweep's one test trajectory) against the grid value, error bars +- one
+    s.d. (over seeds; with one seed over the cell's trials). Drawn from the saved
+    results.csv; non-numeric grid values (push vectors) in grid order."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from drake_tactile.strategies import REGISTRY
+
+    n_rows, n_cols = len(panels), max(len(r) for r in panels)
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(4.6 * n_cols, 3.4 * n_rows), squeeze=False)
+    for i, row in enumerate(panels):
+        for j, (folder, metric, scale, ylabel) in enumerate(row):
+            ax = axes[i][j]
+            folder = Path(folder)
+            grid_values = json.loads((folder / "sweep.json").read_text())["grid_values"]
+            if len(grid_values) != 1:
+                raise ValueError(f"{folder}: plot_study needs a sweep of one grid key, it has {list(grid_values)}")
+            (key, values), = grid_values.items()
+            rows = read_results_table(folder / "results.csv")
+            trajectories = sorted({r["trajectory"] for r in rows})
+            if len(trajectories) != 1:
+                raise ValueError(f"{folder}: plot_study needs one test trajectory, it has {trajectories}")
+            xs = [_parse_field(_csv_text(v)) for v in values]
+            numeric = all(isinstance(x, float) for x in xs)
+            for name, spec in REGISTRY.items():
+                pts = []
+                for k, x in enumerate(xs):
+                    match = [r for r in rows if r["strategy"] == name and r[key] == x and r.get(metric) is not None]
+                    if match:
+                        m, sd = _mean_sd(match, metric)
+                        pts.append((x if numeric else k, scale * m, scale * sd))
+                if pts:
+                    px, pm, psd = map(np.array, zip(*pts))
+                    ax.errorbar(px, pm, yerr=psd, color=spec.color, ls=spec.linestyle, marker="o", ms=3, lw=1,
+                                capsize=2, label=spec.label)
+            if not numeric:
+                ax.set_xticks(range(len(xs)), [_short(x) for x in xs], fontsize=6, rotation=20)
+            ax.set_xlabel(key, fontsize=8)
+            ax.set_ylabel(ylabel, fontsize=8)
+            if all(line.get_ydata().min() > 0 for line in ax.get_lines() if len(line.get_ydata())):
+                ax.set_yscale("log")
+            ax.grid(alpha=0.3, which="both")
+            ax.set_title(f"{folder.name}: trajectory {trajectories[0]:g}", fontsize=8)
+    axes[0][0].legend(fontsize=6, frameon=False)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def _short(v) -> str:

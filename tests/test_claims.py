@@ -199,3 +199,24 @@ def test_claims_table_rewrites_only_the_readme_block(tmp_path, capsys):
     readme.write_text("no markers\n")
     assert table.main(dirs + ["--write-readme", "--readme", str(readme)]) == 2
     assert readme.read_text() == "no markers\n"
+
+
+def test_c6_from_push_sweep_cells():
+    from drake_tactile.claims import pushed_trials, with_pushes
+
+    def cell(seed, force, direct, oracle, task="dumbbell"):
+        d = {"force_N": force, "start_s": 1.0, "duration_s": 0.5}
+        return {"cell_id": f"c{seed}{force}", "seed": seed, "config": f"task: {task}\nsensing:\n  model: ideal\n",
+                "trials": [_trial("direct", 0.65, disturbance=d, ee_tracking_rmse_push_m=direct),
+                           _trial("oracle", 0.65, disturbance=d, ee_tracking_rmse_push_m=oracle)]}
+
+    # the zero push of a sweep is a reference, not a push: left out
+    cells = [cell(0, [0, 0, 0], 1.0, 1.0), cell(0, [0, 0, -0.3], 1e-4, 1e-3), cell(1, [0, 0, -0.3], 3e-4, 1e-3)]
+    assert [r["seed"] for r in pushed_trials(cells)] == [0, 0, 1, 1]
+    run = with_pushes(_dumbbell(), cells)
+    e = _claim(run, "C6")
+    # mean over the seeds: direct (1e-4 + 3e-4) / 2 over the oracle's 1e-3
+    assert e["verdict"] == "pass" and e["measured"]["pushes"][0]["direct_over_oracle"] == pytest.approx(0.2)
+    assert _verdicts(run)["C5"] == _verdicts(_dumbbell())["C5"]
+    with pytest.raises(ValueError, match="task 'ball'"):
+        with_pushes(_dumbbell(), [cell(0, [0, 0, -0.3], 1e-4, 1e-3, task="ball")])

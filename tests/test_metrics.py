@@ -218,3 +218,14 @@ def test_push_metrics_windows_by_hand():
     assert out["mass_bias_after_push"] == pytest.approx(-0.002)
     none = push_metrics(t, p, p_d, 5.0, 0.1)
     assert none["ee_tracking_rmse_push_m"] is None and none["mass_bias_push"] is None
+
+
+def test_trailing_rms_by_hand():
+    from drake_tactile.figures import trailing_rms
+    # window 2 over [3, 4, 0, 0]: sqrt(9/1), sqrt((9+16)/2), sqrt((16+0)/2), 0
+    np.testing.assert_allclose(trailing_rms(np.array([3.0, 4.0, 0.0, 0.0]), 2),
+                               [3.0, np.sqrt(12.5), np.sqrt(8.0), 0.0])
+    # a constant error is its own RMS from the first sample on, whatever the window
+    np.testing.assert_allclose(trailing_rms(np.full(7, -2.0), 5), np.full(7, 2.0))
+    with pytest.raises(ValueError, match="window"):
+        trailing_rms(np.ones(3), 0)

@@ -139,3 +139,12 @@ def test_sweep_cli_rejects_bad_grids(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "control.nope" in proc.stderr
     assert not (tmp_path / "x").exists()
+
+
+def test_mean_sd_over_seeds_or_over_one_cells_trials():
+    from drake_tactile.sweep import _mean_sd
+    # three seeds: mean 2, sample s.d. 1 (deviations -1, 0, 1 over n - 1 = 2)
+    assert _mean_sd([{"x": 1.0}, {"x": 2.0}, {"x": 3.0}], "x") == pytest.approx((2.0, 1.0))
+    # one seed: the cell's own s.d. over its trials
+    assert _mean_sd([{"x": 5.0, "x_sd": 0.25}], "x") == (5.0, 0.25)
+    assert _mean_sd([{"x": 5.0, "x_sd": None}], "x") == (5.0, 0.0)
