@@ -603,13 +603,14 @@ def read_results_table(path) -> list[dict]:
 # ----------------------------------------------------------------------------- plots
 
 
-def _mean_sd(rows: list[dict], metric: str) -> tuple[float, float]:
+def _mean_sd(rows: list[dict], metric: str) -> tuple[float, float | None]:
     """Mean of ``metric`` over ``rows`` (one per seed) and the sample s.d. over them; with
-    one row, the s.d. over that cell's trials (its ``_sd`` column)."""
+    one row, the s.d. over that cell's trials (its ``_sd`` column; None for one trial)."""
     vals = [r[metric] for r in rows]
     if len(vals) > 1:
         return float(np.mean(vals)), float(np.std(vals, ddof=1))
-    return float(vals[0]), float(rows[0].get(metric + SD_SUFFIX) or 0.0)
+    sd = rows[0].get(metric + SD_SUFFIX)
+    return float(vals[0]), None if sd is None else float(sd)
 
 
 def plot_sweep(out_dir) -> list[Path]:
@@ -656,7 +657,7 @@ def plot_sweep(out_dir) -> list[Path]:
                             match = [r for r in sel if r[key] == x and tuple(r[k] for k in others) == combo]
                             if match:
                                 m, sd = _mean_sd(match, metric)
-                                pts.append((x if numeric else i, m, sd))
+                                pts.append((x if numeric else i, m, sd or 0.0))
                                 ys_all += [r[metric] for r in match]
                         if not pts:
                             continue
@@ -723,7 +724,7 @@ def plot_study(panels, path, *, title: str = "") -> Path:
                     match = [r for r in rows if r["strategy"] == name and r[key] == x and r.get(metric) is not None]
                     if match:
                         m, sd = _mean_sd(match, metric)
-                        pts.append((x if numeric else k, scale * m, scale * sd))
+                        pts.append((x if numeric else k, scale * m, scale * (sd or 0.0)))
                 if pts:
                     px, pm, psd = map(np.array, zip(*pts))
                     ax.errorbar(px, pm, yerr=psd, color=spec.color, ls=spec.linestyle, marker="o", ms=3, lw=1,

@@ -147,4 +147,29 @@ def test_mean_sd_over_seeds_or_over_one_cells_trials():
     assert _mean_sd([{"x": 1.0}, {"x": 2.0}, {"x": 3.0}], "x") == pytest.approx((2.0, 1.0))
     # one seed: the cell's own s.d. over its trials
     assert _mean_sd([{"x": 5.0, "x_sd": 0.25}], "x") == (5.0, 0.25)
-    assert _mean_sd([{"x": 5.0, "x_sd": None}], "x") == (5.0, 0.0)
+    assert _mean_sd([{"x": 5.0, "x_sd": None}], "x") == (5.0, None)
+
+
+def test_study_table_by_hand(tmp_path):
+    import importlib.util
+    import json as _json
+    path = Path(__file__).resolve().parent.parent / "experiments" / "study_table.py"
+    spec = importlib.util.spec_from_file_location("study_table", path)
+    st = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(st)
+    (tmp_path / "sweep.json").write_text(_json.dumps({"grid_values": {"sensing.joint_noise_scale": [0.5, 2.0]}}))
+    (tmp_path / "results.csv").write_text(
+        "cell_id,seed,sensing.joint_noise_scale,strategy,trajectory,trials,ee_tracking_rmse_m,ee_tracking_rmse_m_sd\n"
+        "a,0,0.5,dynamics,1.0,5,0.001,0.0001\n"
+        "b,0,2.0,dynamics,1.0,5,0.004,0.0002\n"
+        "b,0,2.0,oracle,1.0,5,0.00002,0.000001\n")
+    table = st.study_table(tmp_path, [st.parse_metric("ee_tracking_rmse_m:1e3:mm")])
+    lines = table.splitlines()
+    assert "mean ± s.d. over 5 trials" in lines[0] and lines[0].endswith("| dynamics | oracle (exact ID) |")
+    # one seed: the cell's own trial s.d., scaled like the mean; a missing cell is '-'
+    assert lines[2] == "| 0.5 | 1 ± 0.1 | - |"
+    assert lines[3] == "| 2 | 4 ± 0.2 | 0.02 ± 0.001 |"
+    with pytest.raises(ValueError, match="NAME"):
+        st.parse_metric(":2")
+    with pytest.raises(ValueError, match="no column 'x'"):
+        st.study_table(tmp_path, [("x", 1.0, "")])

@@ -1,0 +1,82 @@
+#!/usr/bin/env python3
+"""The README's figures in docs/, redrawn from saved results (nothing is simulated).
+
+    python experiments/readme_figures.py [--out docs]
+
+Draws, from whichever of these exist (a missing source is reported and skipped):
+
+* ``tracking_error_<run>.png``: hand error over time per strategy (drake_tactile.figures.
+  plot_tracking_error) of results/ball, results/dumbbell, results/ball_realistic and
+  results/dumbbell_realistic;
+* ``study_noise_<task>.png``: the sensing-noise study (results/study/noise_{joint,tactile}_<task>):
+  mass nMSE and hand RMSE against the joint and the tactile noise scale;
+* ``study_push_<task>.png``: the push study (results/study/push_<task>_seeds): hand RMSE
+  during and after the push and the mass estimate's bias during it, per push.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from drake_tactile.figures import plot_tracking_error  # noqa: E402
+from drake_tactile.sweep import plot_study  # noqa: E402
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default=str(REPO / "docs"), help="output folder (default: the repo's docs/)")
+    p.add_argument("--results", default=str(REPO / "results"), help="the results folder (default: the repo's)")
+    args = p.parse_args(argv)
+    out, res = Path(args.out), Path(args.results)
+    out.mkdir(parents=True, exist_ok=True)
+    written, missing = [], []
+
+    for run in ("ball", "dumbbell", "ball_realistic", "dumbbell_realistic"):
+        d = res / run
+        if not (d / "metrics.json").is_file():
+            missing.append(str(d))
+            continue
+        metrics = json.loads((d / "metrics.json").read_text())
+        path = plot_tracking_error(d, metrics, fname="tracking_error.png")
+        if path is not None:
+            target = out / f"tracking_error_{run}.png"
+            target.write_bytes(path.read_bytes())
+            written.append(target)
+
+    study = res / "study"
+    for task in ("ball", "dumbbell"):
+        joint, tactile = study / f"noise_joint_{task}", study / f"noise_tactile_{task}"
+        if (joint / "results.csv").is_file() and (tactile / "results.csv").is_file():
+            written.append(plot_study(
+                [[(joint, "mass_nmse", 1.0, "mass nMSE"), (tactile, "mass_nmse", 1.0, "mass nMSE")],
+                 [(joint, "ee_tracking_rmse_m", 1e3, "hand RMSE [mm]"),
+                  (tactile, "ee_tracking_rmse_m", 1e3, "hand RMSE [mm]")]],
+                out / f"study_noise_{task}.png",
+                title=f"{task}: realistic sensing, noise scaled (left: joint sensing, right: tactile)"))
+        else:
+            missing.append(f"{joint} + {tactile}")
+        push = study / f"push_{task}_seeds"
+        if (push / "results.csv").is_file():
+            written.append(plot_study(
+                [[(push, "ee_tracking_rmse_push_m", 1e3, "hand RMSE during the push [mm]"),
+                  (push, "ee_tracking_rmse_after_push_m", 1e3, "hand RMSE 1 s after the push [mm]"),
+                  (push, "mass_bias_push", 1.0, "mass estimate - truth during the push")]],
+                out / f"study_push_{task}.png", title=f"{task}: a 0.5 s external push (ideal sensing)"))
+        else:
+            missing.append(str(push))
+
+    for path in written:
+        print(path)
+    for m in missing:
+        print(f"skipped (no results): {m}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
