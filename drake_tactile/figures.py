@@ -125,6 +125,7 @@ def plot_tracking_error(out_dir: Path, metrics: dict, fname: str = "tracking_err
     strategies = [s for s in REGISTRY if any(r["strategy"] == s for r in ok)]
     fig, axes = plt.subplots(len(trajectories), 1, figsize=(8, 2.6 * len(trajectories)), squeeze=False, sharex=True)
     for ax, tr in zip(axes[:, 0], trajectories):
+        floor = np.inf
         for s in strategies:
             curves, t = [], None
             for r in ok:
@@ -138,11 +139,16 @@ def plot_tracking_error(out_dir: Path, metrics: dict, fname: str = "tracking_err
             if not curves:
                 continue
             c = np.vstack(curves)
+            late = c[:, t >= t[0] + 0.1]
+            if late.size and np.any(late > 0):
+                floor = min(floor, late[late > 0].min())
             spec = REGISTRY[s]
             ax.plot(t, c.mean(axis=0), color=spec.color, ls=spec.linestyle, lw=1, label=spec.label or s)
             if len(curves) > 1:
                 ax.fill_between(t, c.min(axis=0), c.max(axis=0), color=spec.color, alpha=0.2, lw=0)
         ax.set_yscale("log")
+        if np.isfinite(floor):  # the first 0.1 s start from zero error: not shown below the rest
+            ax.set_ylim(bottom=0.5 * floor)
         ax.set_ylabel("hand error [mm]")
         ax.set_title(f"trajectory {tr:g}: trailing RMS over {window} steps, mean over trials (band: min-max)", fontsize=8)
         ax.grid(True, which="major", alpha=0.3)
