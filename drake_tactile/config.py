@@ -531,6 +531,14 @@ class LearningConfig:
     """Likewise for the sensor maps."""
     direct_excited_copies: int = 0
     """Likewise for the direct map (per unlabelled context)."""
+    direct_dagger_rounds: int = 0
+    """DAgger-style aggregation rounds of the direct map (drake_tactile/dagger.py): each
+    round runs the ``direct`` strategy's closed loop with the previous round's map on the
+    training trajectories under the mass schedule, adds the recorded samples (measured
+    sample and pads -> measured applied torque) to the data and retrains from scratch;
+    0 = the paper's map (PID data only)."""
+    direct_dagger_trials: int = 1
+    """Closed-loop trials per training trajectory and DAgger round (each its own seed)."""
 
     def excited_copies(self, kind: str) -> int:
         n = {"torque": self.torque_excited_copies, "sensor": self.sensor_excited_copies,

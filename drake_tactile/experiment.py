@@ -102,6 +102,10 @@ def resolve(config: ExperimentConfig) -> ExperimentConfig:
     else:
         raise ValueError(f"unknown schedule kind {sched.kind!r}; valid: linear, sine, steps")
     c.schedule = sched
+    for name, low in (("direct_dagger_rounds", 0), ("direct_dagger_trials", 1)):
+        n = getattr(c.learning, name)
+        if isinstance(n, bool) or not isinstance(n, int) or n < low:
+            raise ValueError(f"learning.{name} must be an integer >= {low}, got {n!r}")
     if c.trials < 1:
         raise ValueError("trials must be >= 1")
     if not (np.isfinite(c.scene.time_step) and c.scene.time_step > 0):
@@ -168,7 +172,9 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
     output on the interleaved samples (the paper's split: every second sample of the
     training trajectories), ``nmse_whole_trajectory`` the nMSE per output on the PID data
     of the validation trajectories (whole trajectories the map never saw, at its masses;
-    cached), its receptive fields and training time."""
+    cached), its receptive fields and training time. With ``learning.direct_dagger_rounds``
+    > 0 the direct map is the aggregated one (drake_tactile/dagger.py) and its record adds
+    ``dagger`` (rounds, sample counts, held-out nMSE on the PID and the recorded parts)."""
     wanted = {m for s in config.strategies for m in REGISTRY[s].needs}
     cc = collection_configs(config)
     m1, m2 = config.learning.m1, config.learning.m2_for(config.task)
@@ -216,9 +222,22 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
             for m, tm in zip((m1, m2), maps):
                 record(f"{kind}_m{m:g}", tm, [m], lambda d, i, target=target: (d.x(i), d.contexts[i][target]))
     if "direct" in wanted:
-        tm = train_direct(dataset(config.learning.direct_masses, "direct"), config.learning.direct, progress=progress)
+        base = dataset(config.learning.direct_masses, "direct")
+        rounds = config.learning.direct_dagger_rounds
+        if rounds > 0:
+            from drake_tactile.dagger import dagger_rounds
+
+            last = dagger_rounds(config, base, rounds, progress=progress)
+            tm = last.map
+        else:
+            tm = train_direct(base, config.learning.direct, progress=progress)
         models.direct = tm.model
         record("direct", tm, config.learning.direct_masses, lambda d, i: (d.xs(i), d.contexts[i]["tau"]))
+        if rounds > 0:
+            regression["direct"]["dagger"] = {
+                "rounds": rounds, "samples": last.samples, "training_samples": last.training_samples,
+                "recorded_samples": last.recorded_samples, "nmse_parts": last.nmse,
+                "recorded_files": [p.name for p in last.recorded]}
     return models, regression
 
 

@@ -314,8 +314,9 @@ class TestRig:
     station: Station
     jt: JointTrajectory
     loggers: dict
-    """VectorLogSinks: ``state`` (plant, ground truth), ``tau`` (applied), ``s`` (pads), and
-    ``mass_estimate`` (rows m_hat, Q) for the estimating strategies."""
+    """VectorLogSinks: ``state`` (plant, ground truth), ``tau`` (applied), ``s`` (pads),
+    ``mass_estimate`` (rows m_hat, Q) for the estimating strategies, and the station ports
+    asked for by name (:func:`build_test_rig`'s ``log_ports``)."""
     composite: object
     parts: StrategyParts
     x_desired: np.ndarray = field(repr=False, default=None)
@@ -348,9 +349,11 @@ def disturbance_trajectory(config: ExperimentConfig) -> PiecewisePolynomial:
     return PiecewisePolynomial.ZeroOrderHold(breaks, np.hstack(values))
 
 
-def build_test_rig(strategy_name: str, config: ExperimentConfig, jt: JointTrajectory, models: Models) -> TestRig:
+def build_test_rig(strategy_name: str, config: ExperimentConfig, jt: JointTrajectory, models: Models,
+                   log_ports=()) -> TestRig:
     """The closed-loop test diagram of ``strategy_name`` on trajectory ``jt`` (module
-    docstring); ``config`` is the resolved experiment config."""
+    docstring); ``config`` is the resolved experiment config. ``log_ports``: further station
+    output ports to log every step, each under its port name in ``loggers``."""
     spec = check_strategy(strategy_name, config.task)
     missing = [m for m in spec.needs if getattr(models, m) is None]
     if missing:
@@ -386,12 +389,14 @@ def build_test_rig(strategy_name: str, config: ExperimentConfig, jt: JointTrajec
     }
     if parts.mass_estimate is not None:
         loggers["mass_estimate"] = LogVectorOutput(parts.mass_estimate, builder, dt)
+    for name in log_ports:
+        loggers[name] = LogVectorOutput(station.GetOutputPort(name), builder, dt)
     for name, port in parts.logs.items():
         if name in loggers:
             raise ValueError(f"strategy {strategy_name!r} logs {name!r}, a name the rig uses itself")
         loggers[name] = LogVectorOutput(port, builder, dt)
     for name, logger in loggers.items():
-        logger.set_name(f"log_{name}")
+        logger.set_name("log_" + name.replace(".", "_"))
     diagram = builder.Build()
     diagram.set_name(f"{config.task}_{strategy_name}")
     return TestRig(strategy_name, diagram, Simulator(diagram), station, jt, loggers, composite, parts, x_desired)

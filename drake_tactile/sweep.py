@@ -212,9 +212,12 @@ def _test_only_reset(config: ExperimentConfig, *, keep_control: bool) -> Experim
     """A copy with the fields that only the test trials read set to their defaults (the seed
     is not one of them: it seeds the training data's noise too)."""
     d = ExperimentConfig()
+    # DAgger rounds of the direct map record under the test controller and the schedule.
+    dagger = config.learning.direct_dagger_rounds > 0 and "direct" in _needed_maps(config)
     return dataclasses.replace(config, strategies=[], trials=d.trials, test_steps=d.test_steps,
-                               test_trajectories=[], schedule=d.schedule, disturbance=d.disturbance,
-                               control=config.control if keep_control else d.control)
+                               test_trajectories=[], schedule=config.schedule if dagger else d.schedule,
+                               disturbance=d.disturbance,
+                               control=config.control if keep_control or dagger else d.control)
 
 
 def train_key(config: ExperimentConfig) -> str:
