@@ -174,7 +174,8 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
     of the validation trajectories (whole trajectories the map never saw, at its masses;
     cached), its receptive fields and training time. With ``learning.direct_dagger_rounds``
     > 0 the direct map is the aggregated one (drake_tactile/dagger.py) and its record adds
-    ``dagger`` (rounds, sample counts, held-out nMSE on the PID and the recorded parts)."""
+    ``dagger`` (rounds, recorded samples, held-out nMSE on the PID and the recorded parts);
+    the direct map's record has its ``samples`` and ``training_samples`` in either case."""
     wanted = {m for s in config.strategies for m in REGISTRY[s].needs}
     cc = collection_configs(config)
     m1, m2 = config.learning.m1, config.learning.m2_for(config.task)
@@ -233,10 +234,14 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
             tm = train_direct(base, config.learning.direct, progress=progress)
         models.direct = tm.model
         record("direct", tm, config.learning.direct_masses, lambda d, i: (d.xs(i), d.contexts[i]["tau"]))
+        regression["direct"]["model_file"] = tm.path.name
+        lengths = [len(c["t"]) for c in base.contexts]
+        regression["direct"]["samples"] = last.samples if rounds > 0 else sum(lengths)
+        regression["direct"]["training_samples"] = last.training_samples if rounds > 0 else \
+            sum((n + 1) // 2 for n in lengths)
         if rounds > 0:
             regression["direct"]["dagger"] = {
-                "rounds": rounds, "samples": last.samples, "training_samples": last.training_samples,
-                "recorded_samples": last.recorded_samples, "nmse_parts": last.nmse,
+                "rounds": rounds, "recorded_samples": last.recorded_samples, "nmse_parts": last.nmse,
                 "recorded_files": [p.name for p in last.recorded]}
     return models, regression
 
