@@ -15,7 +15,11 @@ feedback, as the torque sensors read it: the label the PID data carry). No exper
 needed. The map of round r is then trained **from scratch** on the aggregate (the PID data
 and every recorded round; the paper's split in each file: even samples train, odd ones
 test): the model is a function of its data set alone, the data are shuffled together, and
-LWPR's forgetting (``final_lambda``) does not weigh the last round over the PID data.
+LWPR's forgetting (``final_lambda``) does not weigh the last round over the PID data. Every
+round's map has the same LWPR parameters, including the input and output normalisation,
+which stays that of round 0 (the PID training data's ranges; :func:`round_params`): the
+closed-loop data span wider ranges, and normalising by them would widen every receptive
+field, so the rounds would differ in resolution as well as in data.
 
 Pushes (``config.disturbance``) are not applied while recording: the maps train without
 them, as the PID data do. A recording whose object leaves the grasp (``control.object_loss_m``)
@@ -57,7 +61,7 @@ from drake_tactile.data import (
     trial_file_problem,
     trial_seed,
 )
-from drake_tactile.learning import DEFAULT_MODEL_DIR, TrainedMap, _key, _train_map, nmse, train_direct
+from drake_tactile.learning import DEFAULT_MODEL_DIR, TrainedMap, _key, _range, _train_map, nmse, train_direct
 from drake_tactile.metrics import TAIL
 from drake_tactile.simulation import run_trial
 from drake_tactile.strategies import Models, build_test_rig, reset_rig
@@ -199,6 +203,14 @@ def _aggregate(base: Dataset, recorded: list[dict]):
     return X_train, Y_train, X_test, Y_test, pid_rows
 
 
+def round_params(params, X_train, Y_train):
+    """``params`` with the normalisation of round 0 (the PID training data's ranges, as
+    :func:`~drake_tactile.learning.make_lwpr` takes them) where it is not given, so that
+    every round's map has the same parameters and the rounds differ in their data only."""
+    return dataclasses.replace(params, norm_in=list(params.norm_in) or _range(X_train).tolist(),
+                               norm_out=list(params.norm_out) or _range(Y_train).tolist())
+
+
 def round_key(base: Dataset, recorded_digests: list[str], params, round_: int) -> str:
     """Model cache key of round ``round_``'s map: round 0 is the paper's map (the key of
     :func:`~drake_tactile.learning.train_direct`), later rounds hash the digests of the PID
@@ -223,22 +235,25 @@ def dagger_rounds(config: ExperimentConfig, base: Dataset, rounds: int, *, data_
     model = None  # the map of round r - 1 once loaded or trained
     this_round: list[Path] = []
 
+    X_base, Y_base = _aggregate(base, [])[:2]
+    fixed = round_params(params, X_base, Y_base)
+
     def train(r):
         X_train, Y_train, X_test, Y_test, pid_rows = _aggregate(base, recorded_arrays)
         if r == 0:
             tm = train_direct(base, params, model_dir=model_dir, progress=progress)
         else:
-            tm = _train_map("direct_dagger", X_train, Y_train, X_test, Y_test, params,
-                            round_key(base, digests, params, r), model_dir, progress)
+            tm = _train_map("direct_dagger", X_train, Y_train, X_test, Y_test, fixed,
+                            round_key(base, digests, fixed, r), model_dir, progress)
         y_hat = np.asarray(tm.model.predict(X_test)).reshape(Y_test.shape)
         parts = {"all": nmse(Y_test, y_hat).tolist(), "pid": nmse(Y_test[pid_rows], y_hat[pid_rows]).tolist(),
                  "dagger": nmse(Y_test[~pid_rows], y_hat[~pid_rows]).tolist() if (~pid_rows).any() else None}
         n_rec = sum(a["t"].shape[0] for a in recorded_arrays)
-        return DaggerRound(r, tm, round_key(base, digests, params, r), list(this_round),
+        return DaggerRound(r, tm, round_key(base, digests, params if r == 0 else fixed, r), list(this_round),
                            X_train.shape[0] + X_test.shape[0], X_train.shape[0], n_rec, parts)
 
     for r in range(1, rounds + 1):
-        parent = round_key(base, digests, params, r - 1)
+        parent = round_key(base, digests, params if r == 1 else fixed, r - 1)
         jobs = [(tr, k) for tr in config.training_trajectories for k in range(config.learning.direct_dagger_trials)]
         paths = [data_dir / (recording_name(config, parent, r, tr, k) + ".npz") for tr, k in jobs]
         missing = []

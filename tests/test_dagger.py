@@ -87,6 +87,13 @@ def test_rounds_aggregate_and_are_cached(setup, capsys):
     # the second round was driven by the first round's map
     assert rec2[0][1]["parent_model_key"] == first.key
     assert not first.map.cached and not second.map.cached
+    # every round keeps round 0's normalisation: the PID training data's ranges
+    paper = train_direct(base, config.learning.direct, model_dir=model_dir, progress=False).model
+    X0 = np.vstack([base.xs(i)[0::2] for i in range(len(base.masses))])
+    np.testing.assert_allclose(paper.norm_in, np.ptp(X0, axis=0))
+    for m in (first.map.model, second.map.model):
+        np.testing.assert_array_equal(m.norm_in, paper.norm_in)
+        np.testing.assert_array_equal(m.norm_out, paper.norm_out)
     # a rerun loads everything: no recording, cached maps, same keys
     files = sorted(p.name for p in data_dir.iterdir())
     capsys.readouterr()
