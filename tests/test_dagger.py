@@ -8,7 +8,14 @@ import numpy as np
 import pytest
 
 from drake_tactile.config import ExperimentConfig, LwprParams, apply_override
-from drake_tactile.dagger import dagger_rounds, record_dagger_trial, recording_key, round_key
+from drake_tactile.dagger import (
+    dagger_rounds,
+    line_summary,
+    recommend_rounds,
+    record_dagger_trial,
+    recording_key,
+    round_key,
+)
 from drake_tactile.data import load_dataset, load_trial
 from drake_tactile.experiment import collection_configs, resolve
 from drake_tactile.learning import train_direct
@@ -131,3 +138,25 @@ def test_bad_dagger_config_is_a_one_line_error(field, value):
     assert f"learning.{field}" in str(err.value) and "\n" not in str(err.value)
     with pytest.raises(ValueError, match="expected int"):
         apply_override(ExperimentConfig(), f"learning.{field}=two")
+
+
+def _rec(tr, k, rmse, status="ok"):
+    return {"trajectory": tr, "trial": k, "status": status, "ee_tracking_rmse_last2000_m": rmse}
+
+
+def test_line_summary_and_the_rounds_chosen_on_validation():
+    recs = [_rec(0.5, 0, 1.0), _rec(0.5, 1, 3.0), _rec(0.55, 0, 2.0), _rec(0.55, 1, None, "failed")]
+    s = line_summary(recs)
+    assert s["0.5"] == {"mean": 2.0, "sd": 2.0 ** 0.5, "n": 2, "failed": 0}  # sample s.d. of (1, 3)
+    assert s["0.55"] == {"mean": 2.0, "sd": None, "n": 1, "failed": 1}
+
+    def entry(r, val, failed=0, test=0.0):
+        return {"round": r, "validation": {"0.5": {"mean": val, "failed": failed}},
+                "test": {"0.45": {"mean": test, "failed": 0}}}
+
+    # the test line never decides; a round with a failed validation trial is skipped; a tie
+    # goes to fewer rounds
+    rounds = [entry(0, 3.0, test=0.1), entry(1, 1.0, test=9.0), entry(2, 0.5, failed=1), entry(3, 1.0)]
+    assert recommend_rounds(rounds, [0.5]) == 1
+    with pytest.raises(ValueError, match="no round"):
+        recommend_rounds([entry(0, 1.0, failed=1)], [0.5])
