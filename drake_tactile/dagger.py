@@ -1,0 +1,562 @@
+"""DAgger-style data aggregation for the direct map (closed-loop covariate shift).
+
+The direct map (sec. 5; ``learning.direct``) is trained on PID data, but in closed loop it
+drives the arm to states the PID never visited. Round r = 1 .. R here runs the ``direct``
+strategy's own test rig (:func:`~drake_tactile.strategies.build_test_rig`) with the map of
+round r - 1 on the **training** trajectories only, under the experiment's mass schedule
+(``config.schedule``: the states the learned controller visits at test, mass changing
+during the motion), ``learning.direct_dagger_trials`` trials per trajectory, each seeded
+from the experiment's seed and the recording's key (so never a test trial's seed). Every
+step gives a correctly labelled sample of the inverse dynamics at a state the learned
+controller visits, recorded exactly as the PID data are (drake_tactile/data.py): the
+station's ``arm.sample`` (q^, v^, a^ of step k), ``tactile.s`` at the step's end and, as the
+label, ``arm.torque_measured`` (the torque the arm received in step k, feed-forward + PD
+feedback, as the torque sensors read it: the label the PID data carry). No expert is
+needed. The map of round r is then trained **from scratch** on the aggregate (the PID data
+and every recorded round; the paper's split in each file: even samples train, odd ones
+test): the model is a function of its data set alone, the data are shuffled together, and
+LWPR's forgetting (``final_lambda``) does not weigh the last round over the PID data. Every
+round's map has the same LWPR parameters, including the input and output normalisation,
+which stays that of round 0 (the PID training data's ranges; :func:`round_params`): the
+closed-loop data span wider ranges, and normalising by them would widen every receptive
+field, so the rounds would differ in resolution as well as in data.
+
+Pushes (``config.disturbance``) are not applied while recording: the maps train without
+them, as the PID data do. A recording whose object leaves the grasp (``control.object_loss_m``)
+or whose signals go non-finite keeps the samples before that step.
+
+Caches: a recorded trial is one data file in the format of drake_tactile/data.py
+(``<task>_dagger_r<round>_traj<line>_trial<k>_<key>.npz`` + ``.json``, checked on read as
+every data file is); its key hashes the key of the map that drove it (which covers every
+data file that map was trained on and its LWPR parameters), the configs that make the
+closed loop (scene, trajectory, PID gains, data, sensing, test controller, schedule), the
+seed, the round, the trajectory and the trial. The map of round r is cached as every map
+(drake_tactile/learning.py), kind ``direct_dagger``, keyed by the sha256 of all its data
+files and the parameters. A rerun loads everything; only the final round's map is loaded
+when every recording is cached.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from drake_tactile.artifacts import git_commit
+from drake_tactile.config import ExcitationConfig, ExperimentConfig, config_hash, dump_config
+from drake_tactile.data import (
+    DEFAULT_CACHE_DIR,
+    FORMAT_VERSION,
+    Dataset,
+    _drake_version,
+    load_trial,
+    save_trial,
+    split_alternate,
+    trial_file_problem,
+    trial_seed,
+)
+from drake_tactile.learning import DEFAULT_MODEL_DIR, TrainedMap, _key, _range, _train_map, nmse, train_direct
+from drake_tactile.metrics import TAIL
+from drake_tactile.simulation import run_trial
+from drake_tactile.strategies import Models, build_test_rig, reset_rig
+from drake_tactile.trajectories import arm_kinematics, joint_trajectory
+
+DAGGER_VERSION = 1
+"""Bumped when the meaning of a recorded round changes (a new key for every recording)."""
+RECORDED_PORTS = ("arm.sample", "arm.torque_measured")
+"""Station ports logged besides the rig's own ``tactile.s``."""
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def recording_config(config: ExperimentConfig) -> ExperimentConfig:
+    """The config a DAgger trial runs under: ``config`` without the external push."""
+    return dataclasses.replace(config, disturbance=type(config.disturbance)())
+
+
+def recording_key(config: ExperimentConfig, parent_key: str, round_: int, trajectory: float, trial: int) -> str:
+    """Hash of everything that makes one recorded DAgger trial (module docstring)."""
+    data = dataclasses.replace(config.data, workers=0, excitation=ExcitationConfig())
+    extra = (f"dagger v{DAGGER_VERSION} data v{FORMAT_VERSION} {config.task} parent={parent_key} round={round_} "
+             f"traj={float(trajectory)!r} trial={int(trial)} seed={config.seed}")
+    return config_hash(config.scene, config.trajectory, config.pid, data, config.sensing, config.control,
+                       config.schedule, length=12) + "_" + hashlib.sha256(extra.encode()).hexdigest()[:8]
+
+
+def recording_name(config: ExperimentConfig, parent_key: str, round_: int, trajectory: float, trial: int) -> str:
+    return (f"{config.task}_dagger_r{round_}_traj{trajectory:g}_trial{trial}_"
+            f"{recording_key(config, parent_key, round_, trajectory, trial)}")
+
+
+def _first_bad_step(config: ExperimentConfig, rig, arrays: dict, n_steps: int) -> tuple[int, str | None]:
+    """(number of samples to keep, why fewer than ``n_steps`` or None)."""
+    context = rig.simulator.get_context()
+    state = rig.loggers["state"].FindLog(context).data().T[1:n_steps + 1]  # the state at t_{k+1}
+    mounts = [j.position_start() for j in rig.scene.mount_joints]
+    bad = np.zeros(n_steps, dtype=bool)
+    why = {}
+    if mounts:
+        d = np.linalg.norm(state[:, mounts], axis=1)
+        lost = ~(d < config.control.object_loss_m)
+        if lost.any():
+            why[int(np.argmax(lost))] = f"object lost ({d[np.argmax(lost)] * 1e3:.1f} mm from the grasp centre)"
+        bad |= lost
+    for k in ("q", "v", "vdot", "tau", "s"):
+        nonfinite = ~np.isfinite(arrays[k]).all(axis=1)
+        if nonfinite.any():
+            why.setdefault(int(np.argmax(nonfinite)), f"non-finite {k}")
+        bad |= nonfinite
+    if not bad.any():
+        return n_steps, None
+    k = int(np.argmax(bad))
+    return k, f"{why.get(k, 'bad sample')} at step {k}"
+
+
+def record_dagger_trial(config: ExperimentConfig, direct_model, trajectory: float, seed: int, rig=None) -> tuple[dict, dict]:
+    """One closed-loop trial of the ``direct`` strategy with ``direct_model`` on
+    ``trajectory`` under the mass schedule (``config`` resolved; at most ``data.max_steps``
+    steps if > 0), noise seeded with ``seed``. Returns (arrays in the data file format,
+    info: steps run, samples kept, why truncated, hand RMSE, the rig). ``rig``: a rig of
+    this model and trajectory to reuse."""
+    from drake_tactile.experiment import TrialFailure, mass_schedule
+
+    config = recording_config(config)
+    jt = joint_trajectory(config.task, trajectory, config.trajectory)
+    n_steps = jt.n_steps if config.data.max_steps <= 0 else min(jt.n_steps, config.data.max_steps)
+    masses = mass_schedule(config, jt.n_steps)[:n_steps]
+    if rig is None:
+        rig = build_test_rig("direct", config, jt, Models(direct=direct_model), log_ports=RECORDED_PORTS)
+    reset_rig(rig, config, masses[0], seed)
+    context = rig.simulator.get_context()
+    offset = float(np.linalg.norm(rig.scene.object_displacement(rig.station.plant_context(context))))
+    if not offset < config.control.object_loss_m:
+        raise TrialFailure(f"DAgger trial on {trajectory:g}: object not held after settling ({offset * 1e3:.1f} mm)")
+    set_masses = run_trial(rig.simulator, rig.station, n_steps, lambda k, t: masses[k])
+    logs = {k: rig.loggers[k].FindLog(context) for k in (*RECORDED_PORTS, "s")}
+    if logs["arm.sample"].sample_times().size != n_steps + 1:
+        raise RuntimeError(f"expected {n_steps + 1} logged samples, got {logs['arm.sample'].sample_times().size}")
+    n = rig.station.n_joints
+    x = logs["arm.sample"].data()[:, 1:].T
+    arrays = {
+        "q": x[:, :n].copy(), "v": x[:, n:2 * n].copy(), "vdot": x[:, 2 * n:].copy(),
+        "tau": logs["arm.torque_measured"].data()[:, 1:].T.copy(),
+        "s": logs["s"].data()[:, 1:].T.copy(),
+        "mass": set_masses.copy(),
+        "t": np.arange(n_steps) * config.scene.time_step,
+    }
+    keep, why = _first_bad_step(config, rig, arrays, n_steps)
+    arrays = {k: a[:keep] for k, a in arrays.items()}
+    state = rig.loggers["state"].FindLog(context).data().T[1:keep + 1]
+    arm_q = [j.position_start() for j in rig.scene.arm_joints]
+    kin = arm_kinematics(config.task)
+    e = np.linalg.norm(np.array([kin.position(q) for q in state[:, arm_q]]) - jt.path.p[1:keep + 1], axis=1) \
+        if keep else np.zeros(0)
+    info = {"steps_run": int(n_steps), "samples_kept": int(keep), "truncated": why,
+            "hand_rmse_m": float(np.sqrt(np.mean(e**2))) if keep else None,
+            "hand_rmse_last2000_m": float(np.sqrt(np.mean(e[-TAIL:] ** 2))) if keep else None, "rig": rig}
+    return arrays, info
+
+
+@dataclass
+class DaggerRound:
+    """One round's map and the data it was trained on."""
+
+    round: int
+    map: TrainedMap
+    """The map trained on the aggregate of this round (round 0: the paper's map)."""
+    key: str
+    """Its model cache key (the parent key of the next round's recordings)."""
+    recorded: list[Path]
+    """The data files recorded in this round (empty for round 0)."""
+    samples: int
+    """Samples of the aggregate (PID data and every round so far)."""
+    training_samples: int
+    """Of them, the training half (even samples of every file)."""
+    recorded_samples: int
+    """Samples recorded under the learned controller, this round and the earlier ones."""
+    nmse: dict
+    """Held-out nMSE per output: ``all`` (the odd samples of the aggregate), ``pid`` (of
+    the PID data only, comparable with round 0), ``dagger`` (of the recorded rounds only;
+    None in round 0)."""
+
+
+def _aggregate(base: Dataset, recorded: list[dict]):
+    """Training and held-out (X, Y) of the PID data and the recorded arrays, with the
+    held-out rows' origin (True: PID)."""
+    parts = [{"X": base.xs(i), "Y": base.contexts[i]["tau"]} for i in range(len(base.masses))]
+    origin = [True] * len(parts)
+    for a in recorded:
+        parts.append({"X": np.hstack([a["q"], a["v"], a["vdot"], a["s"]]), "Y": a["tau"]})
+        origin.append(False)
+    halves = [split_alternate(p) for p in parts]
+    X_train, Y_train = (np.vstack([h[0][k] for h in halves]) for k in ("X", "Y"))
+    X_test, Y_test = (np.vstack([h[1][k] for h in halves]) for k in ("X", "Y"))
+    pid_rows = np.concatenate([np.full(h[1]["X"].shape[0], o) for h, o in zip(halves, origin)])
+    return X_train, Y_train, X_test, Y_test, pid_rows
+
+
+def round_params(params, X_train, Y_train):
+    """``params`` with the normalisation of round 0 (the PID training data's ranges, as
+    :func:`~drake_tactile.learning.make_lwpr` takes them) where it is not given, so that
+    every round's map has the same parameters and the rounds differ in their data only."""
+    return dataclasses.replace(params, norm_in=list(params.norm_in) or _range(X_train).tolist(),
+                               norm_out=list(params.norm_out) or _range(Y_train).tolist())
+
+
+def round_key(base: Dataset, recorded_digests: list[str], params, round_: int) -> str:
+    """Model cache key of round ``round_``'s map: round 0 is the paper's map (the key of
+    :func:`~drake_tactile.learning.train_direct`), later rounds hash the digests of the PID
+    data and of every recorded file, the parameters and the round."""
+    if round_ == 0:
+        return _key("direct", base.file_digests(), params)
+    return _key("direct_dagger", base.file_digests() + list(recorded_digests), params, f"round {round_}")
+
+
+def dagger_rounds(config: ExperimentConfig, base: Dataset, rounds: int, *, data_dir=None,
+                  model_dir=DEFAULT_MODEL_DIR, progress: bool = True) -> DaggerRound:
+    """The direct map after ``rounds`` rounds of aggregation (module docstring), from the
+    PID dataset ``base`` (its contexts: ``learning.direct_masses``); ``config`` resolved.
+    Returns the last round."""
+    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
+        raise ValueError(f"rounds must be an integer >= 0, got {rounds!r}")
+    params = config.learning.direct
+    data_dir = Path(data_dir) if data_dir is not None else DEFAULT_CACHE_DIR
+    recorded_paths: list[Path] = []
+    recorded_arrays: list[dict] = []
+    digests: list[str] = []
+    model = None  # the map of round r - 1 once loaded or trained
+    this_round: list[Path] = []
+
+    X_base, Y_base = _aggregate(base, [])[:2]
+    fixed = round_params(params, X_base, Y_base)
+
+    def train(r):
+        X_train, Y_train, X_test, Y_test, pid_rows = _aggregate(base, recorded_arrays)
+        if r == 0:
+            tm = train_direct(base, params, model_dir=model_dir, progress=progress)
+        else:
+            tm = _train_map("direct_dagger", X_train, Y_train, X_test, Y_test, fixed,
+                            round_key(base, digests, fixed, r), model_dir, progress)
+        y_hat = np.asarray(tm.model.predict(X_test)).reshape(Y_test.shape)
+        parts = {"all": nmse(Y_test, y_hat).tolist(), "pid": nmse(Y_test[pid_rows], y_hat[pid_rows]).tolist(),
+                 "dagger": nmse(Y_test[~pid_rows], y_hat[~pid_rows]).tolist() if (~pid_rows).any() else None}
+        n_rec = sum(a["t"].shape[0] for a in recorded_arrays)
+        return DaggerRound(r, tm, round_key(base, digests, params if r == 0 else fixed, r), list(this_round),
+                           X_train.shape[0] + X_test.shape[0], X_train.shape[0], n_rec, parts)
+
+    for r in range(1, rounds + 1):
+        parent = round_key(base, digests, params if r == 1 else fixed, r - 1)
+        jobs = [(tr, k) for tr in config.training_trajectories for k in range(config.learning.direct_dagger_trials)]
+        paths = [data_dir / (recording_name(config, parent, r, tr, k) + ".npz") for tr, k in jobs]
+        missing = []
+        for (tr, k), path in zip(jobs, paths):
+            if path.exists() or path.with_suffix(".json").exists():
+                problem = trial_file_problem(path)
+                if problem is None:
+                    continue
+                _log(f"data cache: {problem}; recording it again")
+            missing.append((tr, k, path))
+        if missing:
+            if model is None or model.round != r - 1:
+                model = train(r - 1)
+            rigs = {}
+            for tr, k, path in missing:
+                key = recording_key(config, parent, r, tr, k)
+                seed = trial_seed(key, config.seed)
+                t0 = time.perf_counter()
+                arrays, info = record_dagger_trial(config, model.map.model, tr, seed, rigs.get(tr))
+                rigs[tr] = info.pop("rig")
+                meta = {"task": config.task, "kind": "dagger", "round": r, "parent_model_key": parent,
+                        "trajectory": float(tr), "trial": int(k), "key": key, "noise_seed": seed,
+                        "format_version": FORMAT_VERSION, "dagger_version": DAGGER_VERSION,
+                        "drake_version": _drake_version(), "git_commit": git_commit(), "seed": config.seed,
+                        "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
+                        "config": {"scene": dump_config(config.scene), "trajectory": dump_config(config.trajectory),
+                                   "pid": dump_config(config.pid), "data": dump_config(config.data),
+                                   "sensing": dump_config(config.sensing), "control": dump_config(config.control),
+                                   "schedule": dump_config(config.schedule)},
+                        **info, "wall_time_s": time.perf_counter() - t0,
+                        "arrays": {"q, v, vdot": "arm.sample of step k (measured)",
+                                   "tau": "arm.torque_measured: the torque applied during step k (feed-forward + "
+                                          "PD feedback), as the torque sensors read it [N m]",
+                                   "s": "tactile.s at the end of step k [m]", "mass": "true mass during step k",
+                                   "t": "t_k = k dt [s]"}}
+                save_trial(path, arrays, meta)
+                if progress:
+                    _log(f"dagger round {r}: {config.task} line {tr:g} trial {k}: {info['samples_kept']} samples, "
+                         f"hand RMSE {info['hand_rmse_m'] * 1e3:.3f} mm (last {TAIL}: "
+                         f"{info['hand_rmse_last2000_m'] * 1e3:.3f} mm)"
+                         + (f"; truncated: {info['truncated']}" if info["truncated"] else ""))
+        elif progress:
+            _log(f"dagger round {r}: all {len(paths)} recordings cached")
+        this_round = paths
+        for path in paths:
+            arrays, meta = load_trial(path)
+            recorded_paths.append(path)
+            recorded_arrays.append(arrays)
+            digests.append(meta["npz_sha256"])
+    return train(rounds)
+
+
+__all__ = ["DAGGER_VERSION", "DaggerRound", "dagger_rounds", "record_dagger_trial", "recording_key", "round_key"]
+
+
+# ----------------------------------------------------------------------------- the study
+
+STUDY_REFERENCE = "dynamics"
+"""The strategy the direct map's rounds are compared with (the paper's claim C5)."""
+
+
+def _eval_worker(args):
+    """Worker: the trials ``jobs`` of one strategy; the direct map from ``model_path`` if
+    given, else the models of :func:`~drake_tactile.experiment.prepare_models`."""
+    config_yaml, strategy, jobs, model_path = args
+    from pydrake.common.yaml import yaml_load_typed
+
+    from drake_tactile.experiment import prepare_models, run_guarded_trial
+    from drake_tactile.lwpr import LWPR
+
+    config = yaml_load_typed(schema=ExperimentConfig, data=config_yaml)
+    models = Models(direct=LWPR.load(model_path)) if model_path else prepare_models(config, progress=False)[0]
+    rigs: dict = {}
+    out = []
+    for trajectory, trial in jobs:
+        rec = run_guarded_trial(config, models, strategy, trajectory, trial, rigs)
+        rec.pop("trajectory_label", None)
+        ok = rec["status"] == "ok"
+        _log(f"  {strategy} {trajectory:g} trial {trial}: " + (
+            f"last-{TAIL} hand RMSE {rec['ee_tracking_rmse_last2000_m'] * 1e3:.3f} mm" if ok
+            else f"failed: {rec['reason']}"))
+        out.append({k: rec.get(k) for k in ("strategy", "trajectory", "trial", "status", "reason",
+                                            "ee_tracking_rmse_m", "ee_tracking_rmse_last2000_m", "wall_s")})
+    return out
+
+
+def run_trials(config: ExperimentConfig, strategy: str, trajectories, model_path=None) -> list[dict]:
+    """``config.trials`` trials of ``strategy`` on each of ``trajectories`` in up to
+    ``config.data.workers`` processes; one record per trial (status, reason, hand RMSE
+    whole and over the last :data:`~drake_tactile.metrics.TAIL` steps, wall time)."""
+    import multiprocessing
+
+    jobs = [(float(tr), k) for tr in trajectories for k in range(config.trials)]
+    workers = max(1, min(int(config.data.workers), len(jobs)))
+    cfg_yaml = dump_config(config)
+    path = str(model_path) if model_path else None
+    if workers == 1:
+        return _eval_worker((cfg_yaml, strategy, jobs, path))
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        parts = pool.map(_eval_worker, [(cfg_yaml, strategy, jobs[i::workers], path) for i in range(workers)])
+    order = {j: i for i, j in enumerate(jobs)}
+    return sorted((r for p in parts for r in p), key=lambda r: order[(r["trajectory"], r["trial"])])
+
+
+def line_summary(records: list[dict]) -> dict:
+    """Per trajectory (key: its name as text): the last-TAIL hand RMSE [m] of the ok trials,
+    ``mean`` and ``sd`` (sample standard deviation over trials; None with fewer than 2),
+    ``n`` ok trials, ``failed``."""
+    out = {}
+    for tr in dict.fromkeys(r["trajectory"] for r in records):
+        rs = [r for r in records if r["trajectory"] == tr]
+        vals = [r["ee_tracking_rmse_last2000_m"] for r in rs if r["status"] == "ok"]
+        out[f"{tr:g}"] = {"mean": float(np.mean(vals)) if vals else None,
+                          "sd": float(np.std(vals, ddof=1)) if len(vals) > 1 else None,
+                          "n": len(vals), "failed": len(rs) - len(vals)}
+    return out
+
+
+def recommend_rounds(rounds: list[dict], validation: list[float]) -> int:
+    """The number of rounds with the lowest mean (over the validation trajectories) of the
+    mean last-TAIL hand RMSE, among the rounds whose validation trials all succeeded; the
+    fewer rounds on a tie. Chosen on the validation trajectories only."""
+    best, best_val = None, None
+    for entry in rounds:
+        lines = [entry["validation"][f"{tr:g}"] for tr in validation]
+        if any(s["failed"] or s["mean"] is None for s in lines):
+            continue
+        val = float(np.mean([s["mean"] for s in lines]))
+        if best_val is None or val < best_val:
+            best, best_val = entry["round"], val
+    if best is None:
+        raise ValueError("no round had all its validation trials succeed")
+    return best
+
+
+def _round_config(config: ExperimentConfig, strategy: str, rounds: int | None = None) -> ExperimentConfig:
+    learning = config.learning if rounds is None else dataclasses.replace(config.learning, direct_dagger_rounds=rounds)
+    return dataclasses.replace(config, strategies=[strategy], learning=learning)
+
+
+def run_study(config: ExperimentConfig, rounds: int, out_dir, *, progress: bool = True) -> dict:
+    """The direct map after 0 .. ``rounds`` rounds, each evaluated in closed loop on the
+    validation and the test trajectories (``config.trials`` trials each), with the
+    reference strategy's figures on the same trajectories. Writes ``out_dir/dagger.json``
+    after every round (a round or reference whose config hash is already there is reused),
+    then ``dagger.csv`` and ``dagger_curve.png`` (drawn from the saved JSON). Returns the
+    JSON's content. ``config`` is resolved."""
+    from drake_tactile.artifacts import atomic_write_text, strict_json_dumps
+    from drake_tactile.experiment import prepare_models, versions
+
+    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
+        raise ValueError(f"rounds must be an integer >= 0, got {rounds!r}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    json_path = out_dir / "dagger.json"
+    previous = {}
+    if json_path.is_file():
+        try:
+            old = json.loads(json_path.read_text())
+            previous = {e["config_hash"]: e for e in old.get("rounds", []) + [old.get("reference") or {}]
+                        if isinstance(e, dict) and "config_hash" in e}
+        except (ValueError, KeyError, TypeError):
+            previous = {}
+    validation, test = list(config.validation_trajectories), list(config.test_trajectories)
+    t_start = time.perf_counter()
+    doc = {"task": config.task, "trials": config.trials, "validation_trajectories": validation,
+           "test_trajectories": test, "training_trajectories": list(config.training_trajectories),
+           "reference_strategy": STUDY_REFERENCE, "tail_steps": TAIL,
+           "dagger_trials_per_line": config.learning.direct_dagger_trials,
+           "config": dump_config(_round_config(config, "direct", 0)), "versions": versions(),
+           "git_commit": git_commit(), "reference": None, "rounds": [], "recommended_rounds": None, "wall_s": None}
+
+    def save():
+        atomic_write_text(json_path, strict_json_dumps(doc, indent=1))
+
+    def evaluate(cfg, strategy, model_path=None):
+        recs = run_trials(cfg, strategy, validation + test, model_path)
+        return {"validation": line_summary([r for r in recs if r["trajectory"] in validation]),
+                "test": line_summary([r for r in recs if r["trajectory"] in test]), "trials": recs}
+
+    ref_cfg = _round_config(config, STUDY_REFERENCE)
+    h = config_hash(ref_cfg)
+    if h in previous:
+        doc["reference"] = previous[h]
+        _log(f"reference {STUDY_REFERENCE}: reused from {json_path}")
+    else:
+        _log(f"reference {STUDY_REFERENCE}: models, then {config.trials} trial(s) on each of {validation + test}")
+        _, regression = prepare_models(ref_cfg, progress=progress)
+        t0 = time.perf_counter()
+        doc["reference"] = {"config_hash": h, "strategy": STUDY_REFERENCE, **evaluate(ref_cfg, STUDY_REFERENCE),
+                            "eval_wall_s": time.perf_counter() - t0}
+    save()
+    for r in range(rounds + 1):
+        cfg = _round_config(config, "direct", r)
+        h = config_hash(cfg)
+        if h in previous:
+            doc["rounds"].append(previous[h])
+            _log(f"round {r}: reused from {json_path}")
+            save()
+            continue
+        _log(f"round {r}: the direct map after {r} DAgger round(s)")
+        t0 = time.perf_counter()
+        models, regression = prepare_models(cfg, progress=progress)
+        t_models = time.perf_counter() - t0
+        reg = regression["direct"]
+        model_path = DEFAULT_MODEL_DIR / reg["model_file"]
+        t0 = time.perf_counter()
+        ev = evaluate(cfg, "direct", model_path)
+        entry = {"round": r, "config_hash": h, "samples": reg["samples"], "training_samples": reg["training_samples"],
+                 "recorded_samples": reg.get("dagger", {}).get("recorded_samples", 0),
+                 "receptive_fields": reg["receptive_fields"], "nmse_heldout": reg["nmse"],
+                 "nmse_heldout_pid": reg.get("dagger", {}).get("nmse_parts", {}).get("pid", reg["nmse"]),
+                 "nmse_heldout_recorded": reg.get("dagger", {}).get("nmse_parts", {}).get("dagger"),
+                 "nmse_validation_pid": reg["nmse_whole_trajectory"], "model_file": model_path.name,
+                 "models_wall_s": t_models, "eval_wall_s": time.perf_counter() - t0, **ev}
+        doc["rounds"].append(entry)
+        save()
+        summary = ", ".join(f"{k} {v['mean'] * 1e3:.3f}" if v["mean"] is not None else f"{k} failed"
+                            for part in ("validation", "test") for k, v in ev[part].items())
+        _log(f"round {r}: last-{TAIL} hand RMSE [mm] {summary}")
+    doc["recommended_rounds"] = {
+        "rounds": recommend_rounds(doc["rounds"], validation), "chosen_on": "validation",
+        "trajectories": validation,
+        "criterion": f"lowest mean over the validation trajectories of the mean last-{TAIL} hand RMSE "
+                     "(rounds whose validation trials all succeeded; fewer rounds on a tie)"}
+    doc["wall_s"] = time.perf_counter() - t_start
+    save()
+    write_csv(doc, out_dir / "dagger.csv")
+    plot_study(json_path, out_dir / "dagger_curve.png")
+    return doc
+
+
+def write_csv(doc: dict, path) -> Path:
+    """One row per (round, trajectory): the direct map's last-TAIL hand RMSE (mean, sd, ok
+    trials, failed) beside the reference's, and the round's data and map figures."""
+    import csv
+    import io
+
+    from drake_tactile.artifacts import atomic_write_text
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    n_out = len(doc["rounds"][0]["nmse_heldout"]) if doc["rounds"] else 0
+    w.writerow(["round", "split", "trajectory", "direct_rmse_last_mm_mean", "direct_rmse_last_mm_sd", "direct_ok",
+                "direct_failed", f"{doc['reference_strategy']}_rmse_last_mm_mean",
+                f"{doc['reference_strategy']}_rmse_last_mm_sd", "samples", "training_samples", "recorded_samples",
+                "receptive_fields_max"] + [f"nmse_heldout_{j}" for j in range(n_out)])
+
+    def mm(v):
+        return "" if v is None else f"{v * 1e3:.6g}"
+
+    for e in doc["rounds"]:
+        for split in ("validation", "test"):
+            for tr, s in e[split].items():
+                ref = doc["reference"][split].get(tr, {}) if doc["reference"] else {}
+                w.writerow([e["round"], split, tr, mm(s["mean"]), mm(s["sd"]), s["n"], s["failed"],
+                            mm(ref.get("mean")), mm(ref.get("sd")), e["samples"], e["training_samples"],
+                            e["recorded_samples"], max(e["receptive_fields"])]
+                           + [f"{v:.6g}" for v in e["nmse_heldout"]])
+    return atomic_write_text(Path(path), buf.getvalue())
+
+
+def plot_study(json_path, png_path) -> Path:
+    """The last-TAIL hand RMSE against the round per trajectory (error bars: the sample s.d.
+    over trials), the reference strategy as a dashed line per trajectory, from the saved
+    ``dagger.json``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from drake_tactile.trajectories import trajectory_label
+
+    doc = json.loads(Path(json_path).read_text())
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    colors = plt.get_cmap("tab10")
+    rounds = [e["round"] for e in doc["rounds"]]
+    i = 0
+    for split in ("validation", "test"):
+        for tr in [f"{t:g}" for t in doc[f"{split}_trajectories"]]:
+            c = colors(i % 10)
+            i += 1
+            ys = [e[split][tr]["mean"] for e in doc["rounds"]]
+            sds = [e[split][tr]["sd"] or 0.0 for e in doc["rounds"]]
+            x = [r for r, y in zip(rounds, ys) if y is not None]
+            y = [v * 1e3 for v in ys if v is not None]
+            err = [s * 1e3 for s, v in zip(sds, ys) if v is not None]
+            label = f"{trajectory_label(doc['task'], float(tr))} ({split})"
+            ax.errorbar(x, y, yerr=err, color=c, marker="o" if split == "test" else "s", capsize=3,
+                        ls="-" if split == "test" else "-.", label=label)
+            ref = (doc["reference"] or {}).get(split, {}).get(tr, {}).get("mean")
+            if ref is not None:
+                ax.axhline(ref * 1e3, color=c, ls="--", lw=1)
+    ax.set_yscale("log")
+    ax.set_xticks(rounds)
+    ax.set_xlabel("DAgger rounds")
+    ax.set_ylabel(f"hand RMSE, last {doc['tail_steps']} steps [mm]")
+    rec = doc.get("recommended_rounds") or {}
+    ax.set_title(f"{doc['task']}: direct map per round (solid), {doc['reference_strategy']} (dashed)"
+                 + (f"; chosen on validation: {rec['rounds']}" if rec else ""), fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=120)
+    plt.close(fig)
+    return Path(png_path)
