@@ -721,6 +721,7 @@ def plot_study(panels, path, *, title: str = "") -> Path:
                 raise ValueError(f"{folder}: plot_study needs one test trajectory, it has {trajectories}")
             xs = [_parse_field(_csv_text(v)) for v in values]
             numeric = all(isinstance(x, float) for x in xs)
+            means = []
             for name, spec in REGISTRY.items():
                 pts = []
                 for k, x in enumerate(xs):
@@ -730,17 +731,24 @@ def plot_study(panels, path, *, title: str = "") -> Path:
                         pts.append((x if numeric else k, scale * m, scale * (sd or 0.0)))
                 if pts:
                     px, pm, psd = map(np.array, zip(*pts))
+                    means += list(pm)
                     ax.errorbar(px, pm, yerr=psd, color=spec.color, ls=spec.linestyle, marker="o", ms=3, lw=1,
                                 capsize=2, label=spec.label)
             if not numeric:
                 ax.set_xticks(range(len(xs)), [_short(x) for x in xs], fontsize=6, rotation=20)
             ax.set_xlabel(key, fontsize=8)
             ax.set_ylabel(ylabel, fontsize=8)
-            if all(line.get_ydata().min() > 0 for line in ax.get_lines() if len(line.get_ydata())):
-                ax.set_yscale("log")
+            if means and min(means) > 0 and max(means) > 10 * min(means):
+                ax.set_yscale("log")   # error bars reaching below zero are clipped there
+            if numeric and min(xs) > 0 and max(xs) >= 8 * min(xs):
+                ax.set_xscale("log")
+                ax.set_xticks(xs, [_short(x) for x in xs])
+                ax.minorticks_off()
             ax.grid(alpha=0.3, which="both")
             ax.set_title(f"{folder.name}: trajectory {trajectories[0]:g}", fontsize=8)
-    axes[0][0].legend(fontsize=6, frameon=False)
+    for row in axes:
+        if row[0].get_legend_handles_labels()[0]:
+            row[0].legend(fontsize=6, frameon=False)
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()

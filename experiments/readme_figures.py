@@ -11,7 +11,9 @@ Draws, from whichever of these exist (a missing source is reported and skipped):
 * ``study_noise_<task>.png``: the sensing-noise study (results/study/noise_{joint,tactile}_<task>):
   mass nMSE and hand RMSE against the joint and the tactile noise scale;
 * ``study_push_<task>.png``: the push study (results/study/push_<task>_seeds): hand RMSE
-  during and after the push and the mass estimate's bias during it, per push.
+  during and after the push and the mass estimate's bias during it, per push;
+* ``dagger_dumbbell.png``: the direct map's last-2000 hand RMSE per DAgger round
+  (results/dagger_dumbbell/dagger.json).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
+from drake_tactile.dagger import plot_study as plot_dagger  # noqa: E402
 from drake_tactile.figures import plot_tracking_error  # noqa: E402
 from drake_tactile.sweep import plot_study  # noqa: E402
 
@@ -70,6 +73,12 @@ def main(argv=None) -> int:
                 out / f"study_push_{task}.png", title=f"{task}: a 0.5 s external push (ideal sensing)"))
         else:
             missing.append(str(push))
+
+    dagger = res / "dagger_dumbbell" / "dagger.json"
+    if dagger.is_file():
+        written.append(plot_dagger(dagger, out / "dagger_dumbbell.png"))
+    else:
+        missing.append(str(dagger))
 
     for path in written:
         print(path)
