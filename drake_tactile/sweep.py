@@ -438,8 +438,7 @@ def run_sweep(cells: list[Cell], out_dir, client, *, unit: str = "cell", keep_tr
     unit_futs = {}  # future -> cell id
     pending = {}  # cell id -> number of unfinished unit tasks
     for c in todo:
-        jobs = [(s, tr, k) for s in c.config.strategies for tr in c.config.test_trajectories
-                for k in range(c.config.trials)]
+        jobs = cell_jobs(c.config)
         mf = model_futs[model_key(c.config)]
         if unit == "cell":
             groups = [jobs]
@@ -487,12 +486,18 @@ def unfinished(cells: list[Cell], out_dir) -> list[Cell]:
     return [c for c in cells if load_cell(out_dir, c.cell_id) is None]
 
 
+def cell_jobs(config: ExperimentConfig) -> list[tuple[str, float, int]]:
+    """(strategy, trajectory, trial) of every trial of a cell, on the trajectories of its
+    ``split`` (the test or the validation ones), as run_experiment runs them."""
+    from drake_tactile.experiment import trial_trajectories
+
+    return [(s, tr, k) for s in config.strategies for tr in trial_trajectories(config) for k in range(config.trials)]
+
+
 def _merge(cell: Cell, parts: list[dict]) -> dict:
     """Joins the unit results of a cell into one, its trials in (strategy, trajectory,
     trial) order of the config."""
-    order = {(s, float(tr), k): i for i, (s, tr, k) in enumerate(
-        (s, tr, k) for s in cell.config.strategies for tr in cell.config.test_trajectories
-        for k in range(cell.config.trials))}
+    order = {(s, float(tr), k): i for i, (s, tr, k) in enumerate(cell_jobs(cell.config))}
     trials = sorted((r for p in parts for r in p["trials"]), key=lambda r: order[(r["strategy"], r["trajectory"], r["trial"])])
     traces = {k: v for p in parts for k, v in p["traces"].items()}
     return {"trials": trials, "traces": traces, "regression": parts[0]["regression"],

@@ -173,3 +173,16 @@ def test_study_table_by_hand(tmp_path):
         st.parse_metric(":2")
     with pytest.raises(ValueError, match="no column 'x'"):
         st.study_table(tmp_path, [("x", 1.0, "")])
+
+
+def test_cells_run_on_their_splits_trajectories():
+    from drake_tactile.sweep import cell_jobs
+    base = ExperimentConfig(strategies=["pid_low_gain", "oracle"], trials=2)
+    test, = make_cells(base, parse_grid(["control.fixed_mass=0.02"]), 1)
+    assert cell_jobs(test.config) == [(s, tr, k) for s in ("pid_low_gain", "oracle") for tr in (0.9, 0.95, 1.0)
+                                      for k in (0, 1)]
+    base.split = "validation"
+    val, = make_cells(base, parse_grid(["control.fixed_mass=0.02"]), 1)
+    # the ball's validation eight (0.925), never a test eight
+    assert cell_jobs(val.config) == [("pid_low_gain", 0.925, 0), ("pid_low_gain", 0.925, 1),
+                                     ("oracle", 0.925, 0), ("oracle", 0.925, 1)]
