@@ -9,7 +9,8 @@ Draws, from whichever of these exist (a missing source is reported and skipped):
   plot_tracking_error) of results/ball, results/dumbbell, results/ball_realistic and
   results/dumbbell_realistic;
 * ``study_noise_<task>.png``: the sensing-noise study (results/study/noise_{joint,tactile}_<task>):
-  mass nMSE and hand RMSE against the joint and the tactile noise scale;
+  mass nMSE and hand RMSE (dumbbell: over the last 2000 steps) against the joint and the
+  tactile noise scale;
 * ``study_push_<task>.png``: the push study (results/study/push_<task>_seeds): hand RMSE
   during and after the push and the mass estimate's bias during it, per push;
 * ``dagger_dumbbell.png``: the direct map's last-2000 hand RMSE per DAgger round
@@ -55,11 +56,12 @@ def main(argv=None) -> int:
     study = res / "study"
     for task in ("ball", "dumbbell"):
         joint, tactile = study / f"noise_joint_{task}", study / f"noise_tactile_{task}"
+        # the dumbbell's figures over its last 2000 steps (the swing), as its tables
+        tail, what = ("_last2000", " (last 2000 steps)") if task == "dumbbell" else ("", "")
         if (joint / "results.csv").is_file() and (tactile / "results.csv").is_file():
             written.append(plot_study(
-                [[(joint, "mass_nmse", 1.0, "mass nMSE"), (tactile, "mass_nmse", 1.0, "mass nMSE")],
-                 [(joint, "ee_tracking_rmse_m", 1e3, "hand RMSE [mm]"),
-                  (tactile, "ee_tracking_rmse_m", 1e3, "hand RMSE [mm]")]],
+                [[(d, f"mass_nmse{tail}", 1.0, f"mass nMSE{what}") for d in (joint, tactile)],
+                 [(d, f"ee_tracking_rmse{tail}_m", 1e3, f"hand RMSE [mm]{what}") for d in (joint, tactile)]],
                 out / f"study_noise_{task}.png",
                 title=f"{task}: realistic sensing, noise scaled (left: joint sensing, right: tactile)"))
         else:
