@@ -6,8 +6,10 @@
 
 One row per grid value (the sweep must have one grid key and one test trajectory), one
 column per strategy (registry order); each cell per metric the mean over seeds +- one
-sample s.d. (with one seed: over the cell's trials), `--metric NAME[:SCALE[:UNIT]]`
-repeatable (several metrics are joined with " / " in each cell).
+sample s.d. (with one seed: over the cell's trials; a spread at rounding level, 1e-12 of the
+mean, as 0), `--metric NAME[:SCALE[:UNIT]]` repeatable (several metrics are joined with
+" / " in each cell). A grid value without any of the figures (e.g. the zero push, which has
+no push window) has no row.
 """
 
 from __future__ import annotations
@@ -36,10 +38,13 @@ def parse_metric(text: str) -> tuple[str, float, str]:
 
 
 def _fmt(m: float, sd: float | None) -> str:
-    return f"{m:.3g}" if sd is None else f"{m:.3g} ± {sd:.2g}"
+    if sd is None:
+        return f"{m:.3g}"
+    # a spread at rounding level (identical runs) is shown as 0
+    return f"{m:.3g} ± {0.0 if sd <= 1e-12 * max(abs(m), 1e-300) else sd:.2g}"
 
 
-def study_table(folder, metrics: list[tuple[str, float, str]]) -> str:
+def study_table(folder, metrics: list[tuple[str, float, str]], only=()) -> str:
     """The markdown table of one sweep folder (module docstring)."""
     folder = Path(folder)
     if not (folder / "results.csv").is_file():
@@ -55,7 +60,7 @@ def study_table(folder, metrics: list[tuple[str, float, str]]) -> str:
     trajectories = sorted({r["trajectory"] for r in rows})
     if len(trajectories) != 1:
         raise ValueError(f"{folder}: one test trajectory needed, it has {trajectories}")
-    strategies = [s for s in REGISTRY if any(r["strategy"] == s for r in rows)]
+    strategies = [s for s in REGISTRY if any(r["strategy"] == s for r in rows) and (not only or s in only)]
     seeds = len({r["seed"] for r in rows})
     trials = sorted({int(r["trials"]) for r in rows if r.get("trials") is not None})
     what = " / ".join(f"{n}" + (f" [{u}]" if u else "") for n, _, u in metrics)
@@ -77,7 +82,8 @@ def study_table(folder, metrics: list[tuple[str, float, str]]) -> str:
                 else:
                     parts.append("-")
             cells.append(" / ".join(parts))
-        out.append(f"| {_short(x)} | " + " | ".join(cells) + " |")
+        if any(part != "-" for c in cells for part in c.split(" / ")):  # a row with no figure is left out
+            out.append(f"| {_short(x)} | " + " | ".join(cells) + " |")
     return "\n".join(out) + "\n"
 
 
@@ -85,9 +91,11 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("folder", help="a sweep folder (experiments/sweep.py --out)")
     p.add_argument("--metric", action="append", required=True, help="NAME[:SCALE[:UNIT]] (repeatable)")
+    p.add_argument("--strategies", default="", help="comma-separated columns (default: every strategy in the table)")
     args = p.parse_args(argv)
     try:
-        print(study_table(args.folder, [parse_metric(m) for m in args.metric]), end="")
+        only = [x for x in args.strategies.split(",") if x]
+        print(study_table(args.folder, [parse_metric(m) for m in args.metric], only), end="")
     except (FileNotFoundError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

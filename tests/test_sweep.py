@@ -159,16 +159,21 @@ def test_study_table_by_hand(tmp_path):
     spec.loader.exec_module(st)
     (tmp_path / "sweep.json").write_text(_json.dumps({"grid_values": {"sensing.joint_noise_scale": [0.5, 2.0]}}))
     (tmp_path / "results.csv").write_text(
-        "cell_id,seed,sensing.joint_noise_scale,strategy,trajectory,trials,ee_tracking_rmse_m,ee_tracking_rmse_m_sd\n"
-        "a,0,0.5,dynamics,1.0,5,0.001,0.0001\n"
-        "b,0,2.0,dynamics,1.0,5,0.004,0.0002\n"
-        "b,0,2.0,oracle,1.0,5,0.00002,0.000001\n")
+        "cell_id,seed,sensing.joint_noise_scale,strategy,trajectory,trials,ee_tracking_rmse_m,ee_tracking_rmse_m_sd,"
+        "only_b\n"
+        "a,0,0.5,dynamics,1.0,5,0.001,0.0001,\n"
+        "b,0,2.0,dynamics,1.0,5,0.004,0.0002,\n"
+        "b,0,2.0,oracle,1.0,5,0.00002,0.000001,7\n")
     table = st.study_table(tmp_path, [st.parse_metric("ee_tracking_rmse_m:1e3:mm")])
     lines = table.splitlines()
     assert "mean ± s.d. over 5 trials" in lines[0] and lines[0].endswith("| dynamics | oracle (exact ID) |")
     # one seed: the cell's own trial s.d., scaled like the mean; a missing cell is '-'
     assert lines[2] == "| 0.5 | 1 ± 0.1 | - |"
     assert lines[3] == "| 2 | 4 ± 0.2 | 0.02 ± 0.001 |"
+    # no figure for 0.5 in a metric only oracle has at 2: the row is left out
+    only_b = st.study_table(tmp_path, [("only_b", 1.0, "")]).splitlines()
+    assert len(only_b) == 3 and only_b[2] == "| 2 | - | 7 |"
+    assert st._fmt(1.0, 3e-16) == "1 ± 0"
     with pytest.raises(ValueError, match="NAME"):
         st.parse_metric(":2")
     with pytest.raises(ValueError, match="no column 'x'"):
