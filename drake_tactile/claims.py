@@ -325,6 +325,13 @@ def _c5(claim, metrics, trials):
                   f"(ratios {listed})", measured, names)
 
 
+def _push_label(trajectory: str, d) -> str:
+    """'1: [0, 0, -0.3] N' for a push with a force (the whole description otherwise)."""
+    if isinstance(d, dict) and "force_N" in d:
+        return f"{trajectory}: {list(d['force_N'])} N"
+    return f"{trajectory}: {json.dumps(d, sort_keys=True)}"
+
+
 def _c6(claim, metrics, trials_all):
     names = ("push_ratio",)
     ratio = THRESHOLDS["push_ratio"].value
@@ -346,9 +353,9 @@ def _c6(claim, metrics, trials_all):
             o = float(np.mean(by["oracle"]))
             row["direct_over_oracle"] = float(np.mean(by["direct"])) / o if o > 0 else None
             if row["direct_over_oracle"] is None or not row["direct_over_oracle"] <= ratio:
-                bad.append(f"{tr} {dj} (ratio {row['direct_over_oracle']:.2f})")
+                bad.append(f"{_push_label(tr, labels[(tr, dj)])} (ratio {row['direct_over_oracle']:.2f})")
         else:
-            lacking.append(f"{tr} {dj}")
+            lacking.append(_push_label(tr, labels[(tr, dj)]))
         measured.append(row)
     if lacking:
         return _entry(claim, NOT_MEASURED, "push runs without both direct and oracle: " + "; ".join(lacking),
