@@ -510,6 +510,11 @@ class LwprParams:
     norm_out: list[float] = field(default_factory=list)
 
 
+EXCITED_COPIES = {"ball": 2, "dumbbell": 4}
+"""Excited copies per training trajectory of the torque and sensor maps, per task: the
+lowest validation hand RMSE among 0, 1, 2, 4 (``split: validation``; README "Defaults")."""
+
+
 @dataclass
 class LearningConfig:
     """What is learned from the PID data (paper 6.5)."""
@@ -523,11 +528,13 @@ class LearningConfig:
     torque: LwprParams = field(default_factory=lambda: LwprParams(init_D_acc=30.0, n_epochs=10))
     sensor: LwprParams = field(default_factory=lambda: LwprParams(init_D_acc=30.0, n_epochs=10))
     direct: LwprParams = field(default_factory=LwprParams)
-    torque_excited_copies: int = 2
+    torque_excited_copies: int = -1
     """Excited copies (DataConfig.excitation) of each training trajectory added to the
     torque maps' data, per labelled mass; 0 = the paper's data alone (2 PID-tracked
-    trajectories). Needed for the dynamics pathway (see ExcitationConfig)."""
-    sensor_excited_copies: int = 2
+    trajectories). Needed for the dynamics pathway (see ExcitationConfig). -1 = the task's
+    default, chosen on its validation trajectory (:data:`EXCITED_COPIES`: ball 2, dumbbell 4;
+    README "Defaults"), filled in by ``experiment.resolve``."""
+    sensor_excited_copies: int = -1
     """Likewise for the sensor maps."""
     direct_excited_copies: int = 0
     """Likewise for the direct map (per unlabelled context)."""
@@ -544,8 +551,18 @@ class LearningConfig:
         n = {"torque": self.torque_excited_copies, "sensor": self.sensor_excited_copies,
              "direct": self.direct_excited_copies}[kind]
         if n < 0:
-            raise ValueError(f"learning.{kind}_excited_copies must be >= 0, got {n}")
+            raise ValueError(f"learning.{kind}_excited_copies must be >= 0 (or -1 for the task's default, "
+                             f"filled in by experiment.resolve), got {n}")
         return int(n)
+
+    def with_task_defaults(self, task: str) -> "LearningConfig":
+        """A copy with the -1 (task default) excited-copy counts filled in."""
+        out = dataclasses.replace(self)
+        for kind in ("torque", "sensor"):
+            name = f"{kind}_excited_copies"
+            if getattr(out, name) == -1:
+                setattr(out, name, EXCITED_COPIES[task])
+        return out
 
     def m2_for(self, task: str) -> float:
         return self.m2 if self.m2 > 0 else {"ball": 0.03, "dumbbell": 0.06}[task]

@@ -71,6 +71,7 @@ def resolve(config: ExperimentConfig) -> ExperimentConfig:
     c = dataclasses.replace(config)
     check_task(c.task)
     c.scene = dataclasses.replace(c.scene, task=c.task)
+    c.learning = c.learning.with_task_defaults(c.task)
     if not c.strategies:
         c.strategies = strategies_for(c.task)
     if len(set(c.strategies)) != len(c.strategies):

@@ -23,8 +23,19 @@ def test_apply_override():
 
 
 def test_excited_copies_per_map():
+    from drake_tactile.experiment import resolve
     lc = LearningConfig()
-    assert (lc.excited_copies("torque"), lc.excited_copies("sensor"), lc.excited_copies("direct")) == (2, 2, 0)
-    lc.sensor_excited_copies = -1
+    # -1: the task's validated default, filled in by resolve (README "Defaults")
+    with pytest.raises(ValueError, match="torque_excited_copies"):
+        lc.excited_copies("torque")
+    for task, n in (("ball", 2), ("dumbbell", 4)):
+        r = resolve(ExperimentConfig(task=task)).learning
+        assert (r.excited_copies("torque"), r.excited_copies("sensor"), r.excited_copies("direct")) == (n, n, 0)
+    cfg = ExperimentConfig(task="dumbbell")
+    cfg.learning.sensor_excited_copies = 1
+    r = resolve(cfg).learning
+    assert (r.torque_excited_copies, r.sensor_excited_copies) == (4, 1)
+    assert cfg.learning.torque_excited_copies == -1  # the caller's config is left as it was
+    lc.sensor_excited_copies = -2
     with pytest.raises(ValueError, match="sensor_excited_copies"):
-        lc.excited_copies("sensor")
+        lc.with_task_defaults("ball").excited_copies("sensor")
