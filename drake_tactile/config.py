@@ -510,9 +510,12 @@ class LwprParams:
     norm_out: list[float] = field(default_factory=list)
 
 
-EXCITED_COPIES = {"ball": 2, "dumbbell": 4}
-"""Excited copies per training trajectory of the torque and sensor maps, per task: the
-lowest validation hand RMSE among 0, 1, 2, 4 (``split: validation``; README "Defaults")."""
+EXCITED_COPIES = {"torque": {"ball": 2, "dumbbell": 4}, "sensor": {"ball": 2, "dumbbell": 4},
+                  "direct": {"ball": 1, "dumbbell": 0}}
+"""Excited copies per training trajectory (per labelled mass or context) of each map, per
+task, chosen on the task's validation trajectory (``split: validation``; torque and sensor
+maps among 0, 1, 2, 4, the direct map among 0, 1, 2 (ball) and 0, 1 (dumbbell); README
+"Defaults")."""
 
 
 @dataclass
@@ -532,12 +535,12 @@ class LearningConfig:
     """Excited copies (DataConfig.excitation) of each training trajectory added to the
     torque maps' data, per labelled mass; 0 = the paper's data alone (2 PID-tracked
     trajectories). Needed for the dynamics pathway (see ExcitationConfig). -1 = the task's
-    default, chosen on its validation trajectory (:data:`EXCITED_COPIES`: ball 2, dumbbell 4;
-    README "Defaults"), filled in by ``experiment.resolve``."""
+    default, chosen on its validation trajectory (:data:`EXCITED_COPIES`; README
+    "Defaults"), filled in by ``experiment.resolve``."""
     sensor_excited_copies: int = -1
     """Likewise for the sensor maps."""
-    direct_excited_copies: int = 0
-    """Likewise for the direct map (per unlabelled context)."""
+    direct_excited_copies: int = -1
+    """Likewise for the direct map (per unlabelled context; 0 = the paper's data)."""
     direct_dagger_rounds: int = 0
     """DAgger-style aggregation rounds of the direct map (drake_tactile/dagger.py): each
     round runs the ``direct`` strategy's closed loop with the previous round's map on the
@@ -558,10 +561,10 @@ class LearningConfig:
     def with_task_defaults(self, task: str) -> "LearningConfig":
         """A copy with the -1 (task default) excited-copy counts filled in."""
         out = dataclasses.replace(self)
-        for kind in ("torque", "sensor"):
+        for kind, per_task in EXCITED_COPIES.items():
             name = f"{kind}_excited_copies"
             if getattr(out, name) == -1:
-                setattr(out, name, EXCITED_COPIES[task])
+                setattr(out, name, per_task[task])
         return out
 
     def m2_for(self, task: str) -> float:

@@ -28,9 +28,9 @@ def test_excited_copies_per_map():
     # -1: the task's validated default, filled in by resolve (README "Defaults")
     with pytest.raises(ValueError, match="torque_excited_copies"):
         lc.excited_copies("torque")
-    for task, n in (("ball", 2), ("dumbbell", 4)):
+    for task, n, n_direct in (("ball", 2, 1), ("dumbbell", 4, 0)):
         r = resolve(ExperimentConfig(task=task)).learning
-        assert (r.excited_copies("torque"), r.excited_copies("sensor"), r.excited_copies("direct")) == (n, n, 0)
+        assert (r.excited_copies("torque"), r.excited_copies("sensor"), r.excited_copies("direct")) == (n, n, n_direct)
     cfg = ExperimentConfig(task="dumbbell")
     cfg.learning.sensor_excited_copies = 1
     r = resolve(cfg).learning
