@@ -3,6 +3,7 @@
 
     python benchmarks/record_trials.py --out /tmp/ref.npz            # record
     python benchmarks/record_trials.py --compare /tmp/ref.npz         # compare
+    python benchmarks/record_trials.py --task dumbbell --set sensing.model=realistic --out ...
 
 Used to check that a speed change leaves behaviour unchanged: the traces of
 drake_tactile.experiment.run_test_trial (applied torque, hand path, sensor values, mass
@@ -13,7 +14,7 @@ import argparse
 
 import numpy as np
 
-from drake_tactile.config import ExperimentConfig
+from drake_tactile.config import ExperimentConfig, apply_cli_overrides
 from drake_tactile.experiment import prepare_models, resolve, run_test_trial
 
 METRICS = ("ee_tracking_rmse_m", "ee_tracking_max_m", "torque_rmse_vs_oracle", "mass_nmse")
@@ -26,8 +27,12 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=0, help="0: the whole trajectory")
     p.add_argument("--out")
     p.add_argument("--compare")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="config override, e.g. sensing.model=realistic (repeatable)")
     args = p.parse_args()
-    cfg = resolve(ExperimentConfig(task=args.task, test_steps=args.steps))
+    cfg = ExperimentConfig(task=args.task, test_steps=args.steps)
+    apply_cli_overrides(cfg, args.set)
+    cfg = resolve(cfg)
     models, _ = prepare_models(cfg, progress=False)
     traj = cfg.test_trajectories[0]
     rows = {}

@@ -295,7 +295,7 @@ def _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall):
     kin = arm_kinematics(config.task)
     p = np.array([kin.position(q) for q in state[:, arm_q]])
     p_d = rig.jt.path.p[1:n_steps + 1]
-    tau = logs["tau"].data().T[:n_steps]  # applied during step k (logged at t_k)
+    tau = logs["tau"].data().T[1:n_steps + 1]  # applied during step k (the latch, logged at t_{k+1})
     x_d = rig.x_desired[:n_steps]  # the desired source's output at t_k (no logger needed)
     x_all = logs["state"].data().T[:n_steps]
     oracle = _oracle(config.scene)

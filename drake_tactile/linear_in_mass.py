@@ -40,13 +40,13 @@ import numpy as np
 from numba import njit
 
 from drake_tactile.lwpr import LWPR
-from drake_tactile.lwpr._kernels import predict_one_into
+from drake_tactile.lwpr._kernels import predict_one_packed_into
 
 
 @njit(cache=True)
 def _sizes_ok(p, x, out, xn, tmp, qbuf, cbuf):
     n_in = x.shape[0]
-    return (p[8].shape[0] == n_in and p[7].shape[0] == out.shape[1] and qbuf.shape[0] >= p[0].shape[1]
+    return (p[3].shape[0] == n_in and p[2].shape[0] == out.shape[1] and qbuf.shape[0] >= p[0].shape[1]
             and cbuf.shape[0] >= p[0].shape[1] and xn.shape[0] == n_in and tmp.shape[0] == n_in
             and out.shape[0] >= 6)
 
@@ -54,19 +54,19 @@ def _sizes_ok(p, x, out, xn, tmp, qbuf, cbuf):
 @njit(cache=True)
 def pair_components_into(p1, p2, x, m1, m2, out, xn, tmp, qbuf, cbuf):
     """(g, h, c1, c2) at x into rows 0-3 of ``out`` ((6, n_out); rows 4, 5 receive the two
-    predictions y1, y2) from two LWPRs' packed prediction arguments ``p1``, ``p2``
-    (``LWPR._pargs``, trained at m1 and m2): the operations of
+    predictions y1, y2) from two LWPRs' prediction packs ``p1``, ``p2``
+    (``LWPR._packed_args()``, trained at m1 and m2): the operations of
     :meth:`LinearInMassModel.components`, so the same numbers bit for bit. xn, tmp (n_in),
     qbuf (float64) and cbuf (int64, both >= either model's RF capacity) are work space. Returns False (``out``
     unspecified) if x holds NaN or infinity, or if a size does not match (x against the
     models' inputs, ``out`` against their outputs, the work space against their RFs)."""
     if not (_sizes_ok(p1, x, out, xn, tmp, qbuf, cbuf) and _sizes_ok(p2, x, out, xn, tmp, qbuf, cbuf)):
         return False
-    if not predict_one_into(p1[0], p1[1], p1[2], p1[3], p1[4], p1[5], p1[6], p1[7], p1[8], p1[9], p1[10],
-                            p1[11], p1[12], p1[13], x, out[4], out[2], xn, tmp, qbuf, cbuf):
+    if not predict_one_packed_into(p1[0], p1[1], p1[2], p1[3], p1[4], p1[5], p1[6], p1[7], x, out[4], out[2],
+                                   xn, tmp, qbuf, cbuf):
         return False
-    if not predict_one_into(p2[0], p2[1], p2[2], p2[3], p2[4], p2[5], p2[6], p2[7], p2[8], p2[9], p2[10],
-                            p2[11], p2[12], p2[13], x, out[5], out[3], xn, tmp, qbuf, cbuf):
+    if not predict_one_packed_into(p2[0], p2[1], p2[2], p2[3], p2[4], p2[5], p2[6], p2[7], x, out[5], out[3],
+                                   xn, tmp, qbuf, cbuf):
         return False
     d = m2 - m1
     for j in range(out.shape[1]):
@@ -162,13 +162,14 @@ class LinearInMassModel:
 
     def lwpr_pair(self):
         """The arguments of :func:`pair_components_into` for this model, (p1, p2, m1, m2),
-        when both regressors are fitted project LWPRs, else None. Read again after any
-        further training (the packed arrays are replaced when they grow)."""
+        when both regressors are fitted project LWPRs with a diagonal metric, else None.
+        Read again after any further training (the packs are rebuilt then)."""
         if not (isinstance(self.reg1, LWPR) and isinstance(self.reg2, LWPR)):
             return None
-        if not (self.reg1._is_fitted() and self.reg2._is_fitted()):
+        p1, p2 = self.reg1._packed_args(), self.reg2._packed_args()
+        if p1 is None or p2 is None:
             return None
-        return self.reg1._pargs, self.reg2._pargs, self.m1, self.m2
+        return p1, p2, self.m1, self.m2
 
     def work_buffers(self):
         """Fresh work space for :func:`pair_components_into`: (out (7, n_out) (rows 0-5 as

@@ -20,6 +20,7 @@ Ports (n = 3 arm joints; timing conventions in drake_tactile/sensing.py):
 ``arm.sample``                 9     [q^, v^, a^] of the step just completed
 ``arm.torque_measured``        3     the torque applied during that step, as the torque sensors read it
 ``tactile.s``                  5     pad readings s = q_pad - rest (+ sensor errors) [m]
+``arm.torque_applied``        3     ground truth: the torque applied during the step just completed
 ``plant.state``                      ground truth: the plant's full state [q; v]
 ``object.mass``                1     ground truth: the object's mass
 ``query_object``                     the scene graph's query port (visualisers)
@@ -50,7 +51,8 @@ from drake_tactile.systems.external_force import ExternalForceOnBody
 
 INPUTS = ("arm.actuation", "object.external_force")
 OUTPUTS = ("arm.position_measured", "arm.velocity_measured", "arm.state_measured", "arm.acceleration_measured",
-           "arm.sample", "arm.torque_measured", "tactile.s", "plant.state", "object.mass", "query_object")
+           "arm.sample", "arm.torque_measured", "tactile.s", "arm.torque_applied", "plant.state", "object.mass",
+           "query_object")
 
 
 @dataclass
@@ -139,6 +141,7 @@ def make_station(builder: DiagramBuilder, scene_config: SceneConfig | None = Non
     inner.ExportInput(push.force_port, "object.external_force")
     for port_name, port in blocks.outputs.items():
         inner.ExportOutput(port, port_name)
+    inner.ExportOutput(blocks.torque_latch.get_output_port(), "arm.torque_applied")
     inner.ExportOutput(plant.get_state_output_port(), "plant.state")
     inner.ExportOutput(mass_source.get_output_port(), "object.mass")
     inner.ExportOutput(scene.scene_graph.get_query_output_port(), "query_object")

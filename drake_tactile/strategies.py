@@ -314,7 +314,8 @@ class TestRig:
     station: Station
     jt: JointTrajectory
     loggers: dict
-    """VectorLogSinks: ``state`` (plant, ground truth), ``tau`` (applied), ``s`` (pads),
+    """VectorLogSinks, each sampled at t_k, k = 0 .. n: ``state`` (plant, ground truth), ``tau``
+    (the station's ``arm.torque_applied``: at t_{k+1} the torque applied in step k), ``s`` (pads),
     ``mass_estimate`` (rows m_hat, Q) for the estimating strategies, and the station ports
     asked for by name (:func:`build_test_rig`'s ``log_ports``)."""
     composite: object
@@ -382,9 +383,11 @@ def build_test_rig(strategy_name: str, config: ExperimentConfig, jt: JointTrajec
     parts = spec.add(builder, station, ctx)
     builder.Connect(parts.feedforward, composite.feedforward)
 
+    # Every logged signal is a state or a ground-truth latch: the loggers' publish at t_{k+1}
+    # evaluates no controller output (the torque of step k+1 is computed once, at its update).
     loggers = {
         "state": LogVectorOutput(station.GetOutputPort("plant.state"), builder, dt),
-        "tau": LogVectorOutput(composite.output, builder, dt),
+        "tau": LogVectorOutput(station.GetOutputPort("arm.torque_applied"), builder, dt),
         "s": LogVectorOutput(station.GetOutputPort("tactile.s"), builder, dt),
     }
     if parts.mass_estimate is not None:

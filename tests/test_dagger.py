@@ -47,16 +47,14 @@ def setup(tmp_path_factory):
 
 def test_labels_are_the_applied_torque_at_the_measured_state(setup):
     config, base, _, model_dir = setup
-    # Noise-free sensors: the label must then be the command itself. (With noise, the
-    # logged command, published at t_k before the noise sources draw their sample of step
-    # k, differs slightly from the one the plant receives, computed after the draw.)
+    # Noise-free torque sensors: the label must then be the applied torque itself.
     quiet = _config(torque_noise_std=0.0, tactile_noise_std=0.0)
     model = train_direct(base, quiet.learning.direct, model_dir=model_dir, progress=False).model
     arrays, info = record_dagger_trial(quiet, model, 0.45, seed=7)
     assert info["samples_kept"] == STEPS and info["truncated"] is None
     rig = info["rig"]
     context = rig.simulator.get_context()
-    applied = rig.loggers["tau"].FindLog(context).data().T  # composite output at t_k: applied in step k
+    applied = rig.loggers["tau"].FindLog(context).data().T[1:]  # at t_{k+1}: applied in step k
     state = rig.loggers["state"].FindLog(context).data().T  # plant state at t_k
     arm_q = [j.position_start() for j in rig.scene.arm_joints]
     nq = rig.scene.plant.num_positions()
@@ -69,9 +67,9 @@ def test_labels_are_the_applied_torque_at_the_measured_state(setup):
     np.testing.assert_allclose(arrays["v"], state[:STEPS, arm_v], atol=1e-12)
     dt = config.scene.time_step
     np.testing.assert_allclose(arrays["vdot"], np.diff(state[:STEPS + 1, arm_v], axis=0) / dt, atol=1e-6)
-    # with the torque sensors' default noise the label is the command plus that noise
+    # with the torque sensors' default noise the label is the applied torque plus that noise
     noisy, info = record_dagger_trial(_config(tactile_noise_std=0.0), model, 0.45, seed=7)
-    command = info["rig"].loggers["tau"].FindLog(info["rig"].simulator.get_context()).data().T[:STEPS]
+    command = info["rig"].loggers["tau"].FindLog(info["rig"].simulator.get_context()).data().T[1:STEPS + 1]
     sigma = resolve_sensing(config.sensing).torque_noise_std
     assert sigma > 0 and 0.8 * sigma < (noisy["tau"] - command).std() < 1.2 * sigma
 

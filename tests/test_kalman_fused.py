@@ -1,5 +1,6 @@
 """The compiled paths of the control loop against the Python paths they replace, bit for bit:
-``predict_one_into`` = ``LWPR.predict_one``; ``pair_components_into`` =
+``predict_one_into`` = ``predict_one_packed_into`` (the prediction pack) = ``LWPR.predict_one``
+= a plain-Python scan of every RF; ``pair_components_into`` =
 ``LinearInMassModel.components``; ``lwpr_kalman_update`` = ``variance_from_conf`` +
 ``kalman_mass_update``; the KalmanMassEstimator (fused) = the same filter fed by the
 Python path; the DirectMap's fused prediction = ``predict_one`` of the concatenated input."""
@@ -11,7 +12,7 @@ import pytest
 
 from drake_tactile.linear_in_mass import LinearInMassModel, pair_components_into
 from drake_tactile.lwpr import LWPR
-from drake_tactile.lwpr._kernels import predict_one_into
+from drake_tactile.lwpr._kernels import NDATA, NREG, predict_one_into, predict_one_packed_into
 from drake_tactile.systems.direct_map import DirectMap
 from drake_tactile.systems.kalman import KalmanMassEstimator, kalman_mass_update, lwpr_kalman_update
 
@@ -49,6 +50,49 @@ def test_predict_one_into_equals_predict_one(model):
         y_ref, c_ref = reg.predict_one(x)
         assert np.array_equal(y, y_ref) and np.array_equal(cf, c_ref)
     assert not predict_one_into(*reg._pargs, np.array([0.0, np.nan, 0.0, 0.0]), y, cf, xn, tmp, qbuf, cbuf)
+
+
+def _packed(reg, x):
+    P = reg._packed_args()
+    M, N = P[2].size, x.size
+    y, cf = np.empty(M), np.empty(M)
+    ok = predict_one_packed_into(*P, x, y, cf, np.empty(N), np.empty(N), np.empty(P[0].shape[1]),
+                                 np.empty(P[0].shape[1], dtype=np.int64))
+    return ok, y, cf
+
+
+def test_packed_prediction_equals_predict_one_and_the_plain_scan():
+    """The pack's prediction is ``predict_one``'s and the plain-Python reference's, bit for
+    bit: with RFs whose last projection is still skipped (<= 2N samples), after further
+    training (the pack is rebuilt, a stale one would differ) and after a change of cutoff."""
+    rng = np.random.default_rng(5)
+    X = rng.uniform(-1.0, 1.0, size=(600, 3))
+    Y = np.column_stack([np.sin(3 * X[:, 0]) * X[:, 1], np.cos(2 * X[:, 2])])
+    reg = LWPR(init_D=30.0, n_epochs=1, random_state=4).fit(X[:300], Y[:300])
+    V, PR, A, Q, G, S, I, nrf = reg._pargs[:8]
+    R = I[0, :nrf[0], NREG]
+    skipped = PR[0, np.arange(nrf[0]), R - 1, NDATA] <= 2.0 * X.shape[1]
+    assert R.max() >= 2 and skipped.any() and not skipped.all()
+    points = np.vstack([rng.uniform(-1.0, 1.0, size=(80, 3)), rng.uniform(-20, 20, size=(3, 3))])
+
+    def check():
+        n_active = 0
+        for x in points:
+            ok, y, c = _packed(reg, x)
+            y_ref, c_ref = reg.predict_one(x)
+            assert ok and np.array_equal(y, y_ref) and np.array_equal(c, c_ref)
+            y_py, c_py = _reference_predict(reg, x)
+            assert np.array_equal(y, y_py) and np.array_equal(c, c_py)
+            n_active += int(np.all(c < 1e19))
+        assert n_active >= 70
+        return np.array([_packed(reg, x)[1] for x in points])
+
+    before = check()
+    reg.partial_fit(X[300:], Y[300:] + 0.3)
+    assert not np.array_equal(check(), before)
+    reg.cutoff = 10 * reg.cutoff
+    check()
+    assert not _packed(reg, np.array([0.0, np.inf, 0.0]))[0]
 
 
 def test_pair_components_equal_components(model):

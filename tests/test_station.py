@@ -25,7 +25,8 @@ def _station_rig(task="ball", sensing=NOISE_FREE):
     tau = builder.AddSystem(ConstantVectorSource(np.zeros(3)))
     builder.Connect(tau.get_output_port(), station.GetInputPort("arm.actuation"))
     logs = {k: LogVectorOutput(station.GetOutputPort(k), builder, 1e-3)
-            for k in ("arm.sample", "arm.torque_measured", "plant.state", "arm.state_measured", "tactile.s")}
+            for k in ("arm.sample", "arm.torque_measured", "arm.torque_applied", "plant.state", "arm.state_measured",
+                      "tactile.s")}
     diagram = builder.Build()
     return station, diagram, tau, logs
 
@@ -37,7 +38,7 @@ def test_ports():
         assert station.GetInputPort(name).size() == sizes[name]
     sizes = {"arm.position_measured": 3, "arm.velocity_measured": 3, "arm.state_measured": 6,
              "arm.acceleration_measured": 3, "arm.sample": 9, "arm.torque_measured": 3, "tactile.s": 5,
-             "object.mass": 1, "plant.state": station.plant.num_multibody_states()}
+             "arm.torque_applied": 3, "object.mass": 1, "plant.state": station.plant.num_multibody_states()}
     for name in OUTPUTS:
         port = station.GetOutputPort(name)
         if name in sizes:
@@ -73,6 +74,28 @@ def test_reset_and_ideal_measurement_against_the_plant():
         np.testing.assert_allclose(S[k + 1, 6:], (v_k1 - v_k) / 1e-3, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(T[k + 1], applied, atol=1e-15)
     assert np.abs(S[5:, 6:]).max() > 0.1  # the arm accelerates
+
+
+def test_torque_applied_is_the_command_and_measured_adds_the_sensor_noise():
+    """``arm.torque_applied`` at t_{k+1} is exactly the torque the plant got in step k (t_0:
+    the holding torque of the reset); ``arm.torque_measured`` is it plus white noise of the
+    configured standard deviation."""
+    sigma = 0.01
+    station, diagram, tau_src, logs = _station_rig(sensing=SensingConfig(torque_noise_std=sigma))
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    tau_hold = station.reset(ctx, joint_trajectory("ball", 1.0).q0(), 0.02, seed=3)
+    applied = tau_hold + np.array([0.01, -0.02, 0.03])
+    tau_src.get_mutable_source_value(tau_src.GetMyMutableContextFromRoot(ctx)).SetFromVector(applied)
+    sim.Initialize()
+    run_trial(sim, station, 400)
+    A = logs["arm.torque_applied"].FindLog(ctx).data().T
+    M = logs["arm.torque_measured"].FindLog(ctx).data().T
+    np.testing.assert_array_equal(A[0], tau_hold)
+    np.testing.assert_array_equal(A[1:], np.tile(applied, (400, 1)))
+    noise = M[2:] - A[2:]
+    assert abs(noise.mean()) < 4 * sigma / np.sqrt(noise.size)
+    assert 0.9 * sigma < noise.std() < 1.1 * sigma
 
 
 def test_training_and_test_diagrams_measure_alike():

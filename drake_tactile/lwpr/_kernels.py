@@ -838,3 +838,160 @@ def predict_one_into(V, PR, A, Q, G, S, I, nrf, norm_in, norm_out, qcut, cutoff,
         y[m] = yv * norm_out[m]
         cf[m] = cv * norm_out[m]
     return True
+
+
+# ---- the prediction pack ---------------------------------------------------------------
+# Per (output m, rf k) one contiguous row of P (float64 (M, K, pack_width(N, Rcap))) with
+# exactly the numbers a prediction reads of that RF, in the order it reads them:
+PK_SCAN = 0    # (centre_i, D_ii) for i = 0 .. N-1, interleaved (2N numbers): the activation scan
+# then, from 2N:
+PK_BETA0 = 0
+PK_NR = 1      # the number of projections the prediction uses (nReg, or nReg - 1 while
+               # the last one has seen <= 2N samples)
+PK_TRUST = 2
+PK_SIG = 3     # SUMECV2 / (SUMW - SSp) of the last projection used (the confidence's scale)
+PK_MEANX = 4   # mean_x (N); then each projection j < nR: U (N), P (N), beta, SSs2 (2N + 2 numbers)
+
+
+def pack_width(N, Rcap):
+    return 2 * N + PK_MEANX + N + Rcap * (2 * N + 2)
+
+
+@njit(cache=True)
+def pack_prediction(V, PR, A, Q, S, I, nrf, P):
+    """Fills P (M, K, pack_width(N, Rcap)) from the RF arrays for the RFs in use: what
+    ``_predict_point`` reads of an RF, copied, plus two of its derived numbers computed by
+    the same operations (the projections used, the confidence's scale)."""
+    M = nrf.shape[0]
+    N = V.shape[3]
+    b = 2 * N
+    for m in range(M):
+        for k in range(nrf[m]):
+            for i in range(N):
+                P[m, k, PK_SCAN + 2 * i] = A[m, AC, i, k]
+                P[m, k, PK_SCAN + 2 * i + 1] = A[m, ADD, i, k]
+            R = I[m, k, NREG]
+            nR = R
+            if PR[m, k, R - 1, NDATA] <= 2.0 * N:
+                nR = R - 1
+            P[m, k, b + PK_BETA0] = S[m, k, BETA0]
+            P[m, k, b + PK_NR] = nR
+            P[m, k, b + PK_TRUST] = I[m, k, TRUST]
+            r = nR - 1
+            P[m, k, b + PK_SIG] = PR[m, k, r, SUMECV2] / (PR[m, k, r, SUMW] - S[m, k, SSP])
+            for i in range(N):
+                P[m, k, b + PK_MEANX + i] = V[m, k, MEANX, i]
+            o = b + PK_MEANX + N
+            for j in range(nR):
+                for i in range(N):
+                    P[m, k, o + i] = Q[m, k, j, QU, i]
+                    P[m, k, o + N + i] = Q[m, k, j, QP, i]
+                P[m, k, o + 2 * N] = PR[m, k, j, BETA]
+                P[m, k, o + 2 * N + 1] = PR[m, k, j, SSS2]
+                o += 2 * N + 2
+
+
+@njit(cache=True)
+def _candidate_q_packed(P, A, m, nk, xn, qcut, qbuf, cbuf):
+    """``_candidate_q`` with the same result (the same candidates, ascending, the same q bit
+    for bit): the first dimension scanned over all RFs in ``A`` (contiguous), then each
+    survivor's remaining dimensions read from its pack row, in order 0..N-1, until its
+    partial sum exceeds qcut."""
+    N = xn.shape[0]
+    x = xn[0]
+    for k in range(nk):
+        qbuf[k] = 0.0
+    for k in range(nk):
+        d = x - A[m, AC, 0, k]
+        qbuf[k] += d * d * A[m, ADD, 0, k]
+    nc = 0
+    for k in range(nk):
+        q = qbuf[k]
+        if not q <= qcut:
+            continue
+        keep = True
+        for i in range(1, N):
+            d = xn[i] - P[m, k, PK_SCAN + 2 * i]
+            q += d * d * P[m, k, PK_SCAN + 2 * i + 1]
+            if not q <= qcut:
+                keep = False
+                break
+        if keep:
+            qbuf[k] = q
+            cbuf[nc] = k
+            nc += 1
+    return nc
+
+
+@njit(cache=True)
+def _predict_point_packed(P, A, nrf, m, xn, qcut, cutoff, kern, tmp, qbuf, cbuf):
+    """``_predict_point`` (diagonal metric, with confidence) reading the pack: the same
+    operations in the same order on the same numbers, so the same result bit for bit, from
+    one contiguous row per candidate RF instead of five arrays."""
+    N = xn.shape[0]
+    b = 2 * N
+    sum_w = 0.0
+    sum_wy = 0.0
+    sum_wyy = 0.0
+    sum_conf = 0.0
+    nc = _candidate_q_packed(P, A, m, nrf[m], xn, qcut, qbuf, cbuf)
+    for jc in range(nc):
+        k = cbuf[jc]
+        q = qbuf[k]
+        if q > qcut or P[m, k, b + PK_TRUST] == 0.0:
+            continue
+        if kern == 0:
+            w = math.exp(-0.5 * q)
+        else:
+            u = 1.0 - 0.25 * q
+            w = u * u if u > 0.0 else 0.0
+        if not (w > cutoff):
+            continue
+        nR = int(P[m, k, b + PK_NR])
+        for i in range(N):
+            tmp[i] = xn[i] - P[m, k, b + PK_MEANX + i]
+        yp = P[m, k, b + PK_BETA0]
+        sig = 0.0
+        o = b + PK_MEANX + N
+        for j in range(nR):
+            sj = 0.0
+            for i in range(N):
+                sj += P[m, k, o + i] * tmp[i]
+            if j < nR - 1:
+                for i in range(N):
+                    tmp[i] -= P[m, k, o + N + i] * sj
+            yp += sj * P[m, k, o + 2 * N]
+            sig += sj * sj / P[m, k, o + 2 * N + 1]
+            o += 2 * N + 2
+        sig = P[m, k, b + PK_SIG] * (1.0 + w * sig)
+        sum_wyy += w * yp * yp
+        sum_conf += w * sig
+        sum_wy += w * yp
+        sum_w += w
+    if sum_w > 0.0:
+        yv = sum_wy / sum_w
+        conf = math.sqrt(abs(sum_conf + sum_wyy - sum_wy * yv)) / sum_w
+    else:
+        yv = 0.0
+        conf = 1e20
+    return yv, conf
+
+
+@njit(cache=True)
+def predict_one_packed_into(P, A, nrf, norm_in, norm_out, qcut, cutoff, kern, x, y, cf, xn, tmp, qbuf,
+                            cbuf):
+    """``predict_one_into`` for a diagonal-metric model from its prediction pack
+    (``LWPR._packed_args()``: P, A, nrf, norm_in, norm_out, qcut, cutoff, kern): the same
+    numbers bit for bit, no allocation. Returns False, leaving y and cf unspecified, if x
+    holds NaN or infinity."""
+    N = x.shape[0]
+    M = nrf.shape[0]
+    for i in range(N):
+        if not math.isfinite(x[i]):
+            return False
+        xn[i] = x[i] / norm_in[i]
+    for m in range(M):
+        yv, cv = _predict_point_packed(P, A, nrf, m, xn, qcut, cutoff, kern, tmp, qbuf, cbuf)
+        y[m] = yv * norm_out[m]
+        cf[m] = cv * norm_out[m]
+    return True

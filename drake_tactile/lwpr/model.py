@@ -309,6 +309,24 @@ class LWPR:
         self._pargs = (self._V, self._PR, self._A, self._Q, self._G, self._S, self._I, self._nrf,
                        self._norm_in, self._norm_out, self._qcut(kid), float(self.cutoff),
                        bool(self._diag), kid)
+        self._pack = None
+
+    def _packed_args(self):
+        """The arguments of ``_kernels.predict_one_packed_into`` (P, A, nrf, norm_in,
+        norm_out, qcut, cutoff, kern), P the prediction pack (one contiguous row of numbers
+        per RF, built on first use after each training call); None for a full metric or an
+        unfitted model. The control loop's prediction: ``predict_one``'s numbers bit for bit
+        from about half the memory."""
+        if not self._is_fitted() or not self._diag:
+            return None
+        if self._pcut != self.cutoff:
+            self._finish()
+        if self._pack is None:
+            V, PR, A, Q, G, S, I, nrf, norm_in, norm_out, qcut, cutoff, _, kid = self._pargs
+            P = np.zeros((V.shape[0], V.shape[1], K.pack_width(V.shape[3], Q.shape[2])))
+            K.pack_prediction(V, PR, A, Q, S, I, nrf, P)
+            self._pack = (P, A, nrf, norm_in, norm_out, qcut, cutoff, kid)
+        return self._pack
 
     def _is_fitted(self):
         return hasattr(self, "_pargs")

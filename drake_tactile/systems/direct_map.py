@@ -14,14 +14,15 @@ and an AbstractValue copy every step). Evaluating both outputs at the same (x, s
 runs one prediction: the last input z = [x, s] and its prediction are kept, and reused when
 the new z is the same bytes (the regressor is a pure function of z). With the project's
 LWPR the prediction is one compiled call into preallocated arrays
-(``predict_one_into``, the numbers of ``predict_one`` bit for bit).
+(``predict_one_packed_into`` on the model's prediction pack, the numbers of
+``predict_one`` bit for bit).
 """
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drake_tactile.lwpr import LWPR
-from drake_tactile.lwpr._kernels import predict_one_into
+from drake_tactile.lwpr._kernels import predict_one_packed_into
 
 
 class DirectMap(LeafSystem):
@@ -41,7 +42,7 @@ class DirectMap(LeafSystem):
         self._z = np.zeros(n_z)
         self._last_z = None   # bytes of the last z predicted at
         self._y, self._c = np.zeros(n_out), np.zeros(n_out)
-        self._fused = isinstance(regressor, LWPR)
+        self._fused = isinstance(regressor, LWPR) and regressor._packed_args() is not None
         if self._fused:
             cap = regressor._V.shape[1]
             self._work = (np.zeros(n_z), np.zeros(n_z), np.zeros(cap), np.zeros(cap, dtype=np.int64))
@@ -67,13 +68,13 @@ class DirectMap(LeafSystem):
             return self._y, self._c
         self._last_z = None
         if self._fused:
-            pargs = self._reg._pargs
+            pargs = self._reg._packed_args()
             xn, tmp, qbuf, cbuf = self._work
             if qbuf.shape[0] < pargs[0].shape[1]:
                 cap = pargs[0].shape[1]
                 self._work = xn, tmp, qbuf, cbuf = (xn, tmp, np.zeros(cap), np.zeros(cap, dtype=np.int64))
-            if z.shape[0] == pargs[8].shape[0] and self._y.shape[0] == pargs[7].shape[0] \
-                    and predict_one_into(*pargs, z, self._y, self._c, xn, tmp, qbuf, cbuf):
+            if z.shape[0] == pargs[3].shape[0] and self._y.shape[0] == pargs[2].shape[0] \
+                    and predict_one_packed_into(*pargs, z, self._y, self._c, xn, tmp, qbuf, cbuf):
                 self._last_z = key
                 return self._y, self._c
         y, c = self._predict(z)   # the general path (and its errors, e.g. a non-finite z)
