@@ -101,42 +101,64 @@ def _key(kind: str, digests, params: LwprParams, extra: str = "") -> str:
 
 
 def _cached_model(path: Path, meta_path: Path, n_in: int, n_out: int):
-    """(model, train_seconds, None) of a usable cached model, (None, None, reason) of an
-    unusable one, (None, None, None) if there is none."""
+    """(model, train_seconds, None, meta) of a usable cached model, (None, None, reason,
+    None) of an unusable one, (None, None, None, None) if there is none."""
     if not (path.exists() or meta_path.exists()):
-        return None, None, None
+        return None, None, None, None
     try:
         meta = json.loads(meta_path.read_text())
         data = path.read_bytes()
     except (OSError, ValueError) as err:
-        return None, None, f"unreadable ({type(err).__name__}: {err})"
+        return None, None, f"unreadable ({type(err).__name__}: {err})", None
     if not isinstance(meta, dict) or meta.get("version") != MODEL_CACHE_VERSION \
             or not isinstance(meta.get("sha256"), str):
-        return None, None, f"{meta_path.name} lacks the version {MODEL_CACHE_VERSION} record with a sha256"
+        return None, None, f"{meta_path.name} lacks the version {MODEL_CACHE_VERSION} record with a sha256", None
     seconds = meta.get("train_seconds")
     if not isinstance(seconds, (int, float)) or not math.isfinite(seconds) or seconds < 0:
-        return None, None, f"{meta_path.name}: train_seconds {seconds!r} is not a duration"
+        return None, None, f"{meta_path.name}: train_seconds {seconds!r} is not a duration", None
     digest = hashlib.sha256(data).hexdigest()
     if digest != meta["sha256"]:
         return None, None, (f"content sha256 {digest[:12]}... ({len(data)} bytes) differs from the one recorded "
-                            f"at save ({meta['sha256'][:12]}..., {meta.get('bytes')} bytes)")
+                            f"at save ({meta['sha256'][:12]}..., {meta.get('bytes')} bytes)"), None
     try:
         model = LWPR.from_bytes(data, source=str(path))
     except ValueError as err:
-        return None, None, str(err)
+        return None, None, str(err), None
     if model.n_features_in_ != n_in or model.n_outputs_ != n_out or model._y1d:
         return None, None, (f"model maps {model.n_features_in_} -> {model.n_outputs_}, the map needs "
-                            f"{n_in} -> {n_out}")
-    return model, float(seconds), None
+                            f"{n_in} -> {n_out}"), None
+    return model, float(seconds), None, meta
 
 
-def _save_model(path: Path, meta_path: Path, model: LWPR, kind: str, params: LwprParams, seconds: float) -> None:
+def _save_model(path: Path, meta_path: Path, model: LWPR, kind: str, params: LwprParams, seconds: float,
+                held_out: dict) -> None:
     data = model.to_bytes()
     atomic_write_bytes(path, data)
     atomic_write_text(meta_path, json.dumps({
         "kind": kind, "version": MODEL_CACHE_VERSION, "sha256": hashlib.sha256(data).hexdigest(),
         "bytes": len(data), "n_in": model.n_features_in_, "n_out": model.n_outputs_,
-        "train_seconds": seconds, "params": dump_config(params)}))
+        "train_seconds": seconds, "params": dump_config(params), "held_out": held_out}))
+
+
+def _held_out_digest(X_test: np.ndarray, Y_test: np.ndarray) -> str:
+    h = hashlib.sha256()
+    for a in (X_test, Y_test):
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        h.update(str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _recorded_nmse(meta: dict, digest: str, n_out: int) -> list[float] | None:
+    """The held-out nMSE recorded with a cached model for exactly this held-out data, else None."""
+    rec = meta.get("held_out")
+    if not (isinstance(rec, dict) and rec.get("sha256") == digest):
+        return None
+    err = rec.get("nmse")
+    if not (isinstance(err, list) and len(err) == n_out
+            and all(isinstance(v, (int, float)) and math.isfinite(v) for v in err)):
+        return None
+    return [float(v) for v in err]
 
 
 def train_map(kind: str, X: np.ndarray, Y: np.ndarray, params: LwprParams, key: str,
@@ -149,12 +171,20 @@ def _train_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, p
     path = Path(model_dir) / f"{kind}_{key}.lwpr.npz"
     meta_path = path.with_suffix(".json")
     t0 = time.perf_counter()
-    model, train_seconds, problem = _cached_model(path, meta_path, X_train.shape[1], Y_train.shape[1])
-    y_hat = None
+    model, train_seconds, problem, meta = _cached_model(path, meta_path, X_train.shape[1], Y_train.shape[1])
+    digest = _held_out_digest(X_test, Y_test)
+    err = None
     if model is not None:
-        y_hat = model.predict(X_test)
-        if not np.isfinite(y_hat).all():
-            model, problem = None, "non-finite predictions on the held-out data"
+        # The file's digest matched: the model is the one saved, whose held-out nMSE (finite
+        # predictions) was recorded with it for this held-out data; otherwise predict once.
+        err = _recorded_nmse(meta, digest, Y_test.shape[1])
+        if err is None:
+            y_hat = model.predict(X_test)
+            if not np.isfinite(y_hat).all():
+                model, problem = None, "non-finite predictions on the held-out data"
+            else:
+                err = nmse(Y_test, np.asarray(y_hat).reshape(Y_test.shape)).tolist()
+                atomic_write_text(meta_path, json.dumps(dict(meta, held_out={"sha256": digest, "nmse": err})))
     cached = model is not None
     if problem is not None:
         print(f"  {kind}: cached model {path} unusable: {problem}; retraining", file=sys.stderr, flush=True)
@@ -164,9 +194,9 @@ def _train_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, p
                       f"{Y_train.shape[1]})", "epoch", enabled=progress) as bar:
             model.fit(X_train, Y_train, on_epoch=lambda k: bar.update(1))
         train_seconds = time.perf_counter() - t0
-        _save_model(path, meta_path, model, kind, params, train_seconds)
         y_hat = model.predict(X_test)
-    err = nmse(Y_test, np.asarray(y_hat).reshape(Y_test.shape)).tolist()
+        err = nmse(Y_test, np.asarray(y_hat).reshape(Y_test.shape)).tolist()
+        _save_model(path, meta_path, model, kind, params, train_seconds, {"sha256": digest, "nmse": err})
     rfs = [int(n) for n in np.atleast_1d(model.n_receptive_fields_)]
     if progress:
         how = "loaded" if cached else f"trained in {train_seconds:.1f} s"

@@ -40,3 +40,44 @@ def test_model_cache_round_trip_and_stale_file(tmp_path, capsys):
     assert not redo.cached
     assert "retraining" in capsys.readouterr().err
     np.testing.assert_array_equal(redo.model.predict(X), first.model.predict(X))
+
+
+def test_cached_model_reuses_its_recorded_held_out_nmse(tmp_path, monkeypatch):
+    """A cached map's held-out nMSE comes from its record when the held-out data is the one
+    it was recorded for (no prediction); other held-out data, or a record without it, is
+    predicted once and then recorded."""
+    import json
+
+    from drake_tactile.learning import _train_map
+    from drake_tactile.lwpr import LWPR
+
+    rng = np.random.default_rng(1)
+    X = rng.uniform(-1, 1, size=(400, 2))
+    Y = np.sin(2 * X[:, :1]) + X[:, 1:] ** 2
+    params = LwprParams(init_D=20.0, n_epochs=2)
+    first = train_map("toy", X, Y, params, "k2", model_dir=tmp_path, progress=False)
+    by_hand = nmse(Y[1::2], first.model.predict(X[1::2]).reshape(-1, 1)).tolist()
+    assert first.nmse_test == by_hand
+    (meta_path,) = tmp_path.glob("toy_k2*.json")
+    predict = LWPR.predict
+    calls = []
+
+    def counting(self, *a, **k):
+        calls.append(1)
+        return predict(self, *a, **k)
+
+    monkeypatch.setattr(LWPR, "predict", counting)
+    again = train_map("toy", X, Y, params, "k2", model_dir=tmp_path, progress=False)
+    assert again.cached and again.nmse_test == by_hand and calls == []
+    # different held-out samples under the same key: predicted (and that record kept)
+    other = _train_map("toy", X[0::2], Y[0::2], X[1::2][:50], Y[1::2][:50], params, "k2", tmp_path, False)
+    assert other.cached and len(calls) == 1
+    assert other.nmse_test == nmse(Y[1::2][:50], first.model.predict(X[1::2][:50]).reshape(-1, 1)).tolist()
+    # a record written before held-out results were kept: predicted once, then recorded
+    meta = json.loads(meta_path.read_text())
+    del meta["held_out"]
+    meta_path.write_text(json.dumps(meta))
+    calls.clear()
+    assert train_map("toy", X, Y, params, "k2", model_dir=tmp_path, progress=False).nmse_test == by_hand
+    assert train_map("toy", X, Y, params, "k2", model_dir=tmp_path, progress=False).nmse_test == by_hand
+    assert len(calls) == 1
