@@ -216,6 +216,16 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
                         | (set(config.learning.direct_masses) if "direct" in wanted else set()))
     if val_masses:
         collect(config.task, val_masses, config.validation_trajectories, cc, progress=progress)
+    # The direct map trains in a second process (its data recorded first) while the
+    # linear-in-mass maps train here; it lands in the model cache, where train_direct below
+    # finds it (a failed helper only means train_direct trains it itself).
+    helper = None
+    if "direct" in wanted and wanted & {"torque", "sensor"} and config.learning.direct_dagger_rounds == 0 \
+            and config.data.workers > 1:
+        dataset(config.learning.direct_masses, "direct")
+        helper = multiprocessing.get_context("spawn").Process(target=_train_direct_job, args=(config,),
+                                                               name="train_direct")
+        helper.start()
     for kind, target, noise_var in (("torque", "tau", noise_tau), ("sensor", "s", noise_s)):
         if kind in wanted:
             model, maps = train_linear_in_mass(kind, dataset([m1, m2], kind), target, getattr(config.learning, kind),
@@ -223,6 +233,11 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
             setattr(models, kind, model)
             for m, tm in zip((m1, m2), maps):
                 record(f"{kind}_m{m:g}", tm, [m], lambda d, i, target=target: (d.x(i), d.contexts[i][target]))
+    if helper is not None:
+        helper.join()
+        if helper.exitcode != 0:
+            print(f"  direct: the training process exited with code {helper.exitcode}; training here",
+                  file=sys.stderr, flush=True)
     if "direct" in wanted:
         base = dataset(config.learning.direct_masses, "direct")
         rounds = config.learning.direct_dagger_rounds
@@ -245,6 +260,13 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
                 "rounds": rounds, "recorded_samples": last.recorded_samples, "nmse_parts": last.nmse,
                 "recorded_files": [p.name for p in last.recorded]}
     return models, regression
+
+
+def _train_direct_job(config: ExperimentConfig) -> None:
+    """prepare_models' helper process: the direct map trained (or found) in the model cache."""
+    base = load_dataset(config.task, config.learning.direct_masses, config.training_trajectories,
+                        collection_configs(config), copies=config.learning.excited_copies("direct"), progress=False)
+    train_direct(base, config.learning.direct, progress=False)
 
 
 # ----------------------------------------------------------------------------- trials

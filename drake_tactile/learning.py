@@ -140,51 +140,72 @@ def _save_model(path: Path, meta_path: Path, model: LWPR, kind: str, params: Lwp
         "train_seconds": seconds, "params": dump_config(params), "held_out": held_out}))
 
 
-def _held_out_digest(X_test: np.ndarray, Y_test: np.ndarray) -> str:
+def _held_out_digest(X_test: np.ndarray, Y_test: np.ndarray, plain) -> str:
     h = hashlib.sha256()
-    for a in (X_test, Y_test):
+    for a in (X_test, Y_test) + (() if plain is None else (np.asarray(plain, dtype=np.float64),)):
         a = np.ascontiguousarray(a, dtype=np.float64)
         h.update(str(a.shape).encode())
         h.update(a.tobytes())
     return h.hexdigest()
 
 
-def _recorded_nmse(meta: dict, digest: str, n_out: int) -> list[float] | None:
-    """The held-out nMSE recorded with a cached model for exactly this held-out data, else None."""
+def _nmse_list(value, n_out: int) -> list[float] | None:
+    if not (isinstance(value, list) and len(value) == n_out
+            and all(isinstance(v, (int, float)) and math.isfinite(v) for v in value)):
+        return None
+    return [float(v) for v in value]
+
+
+def _recorded_nmse(meta: dict, digest: str, n_out: int, plain) -> tuple | None:
+    """(nmse, nmse_plain) recorded with a cached model for exactly this held-out data (and
+    subset ``plain``), else None."""
     rec = meta.get("held_out")
     if not (isinstance(rec, dict) and rec.get("sha256") == digest):
         return None
-    err = rec.get("nmse")
-    if not (isinstance(err, list) and len(err) == n_out
-            and all(isinstance(v, (int, float)) and math.isfinite(v) for v in err)):
+    err = _nmse_list(rec.get("nmse"), n_out)
+    err_plain = None if plain is None else _nmse_list(rec.get("nmse_plain"), n_out)
+    if err is None or (plain is not None and err_plain is None):
         return None
-    return [float(v) for v in err]
+    return err, err_plain
+
+
+def _held_out_nmse(Y_test, y_hat, plain) -> tuple:
+    y_hat = np.asarray(y_hat).reshape(Y_test.shape)
+    err = nmse(Y_test, y_hat).tolist()
+    return err, (None if plain is None else nmse(Y_test[plain], y_hat[plain]).tolist())
 
 
 def train_map(kind: str, X: np.ndarray, Y: np.ndarray, params: LwprParams, key: str,
-              model_dir: Path = DEFAULT_MODEL_DIR, progress: bool = True) -> TrainedMap:
-    """Fits (or loads the cached) LWPR on the even samples of (X, Y), tests on the odd."""
-    return _train_map(kind, X[0::2], Y[0::2], X[1::2], Y[1::2], params, key, model_dir, progress)
+              model_dir: Path = DEFAULT_MODEL_DIR, progress: bool = True, plain=None) -> TrainedMap:
+    """Fits (or loads the cached) LWPR on the even samples of (X, Y), tests on the odd
+    (``plain``: a mask of the rows of X from the task's own trajectories, for ``nmse_plain``)."""
+    return _train_map(kind, X[0::2], Y[0::2], X[1::2], Y[1::2], params, key, model_dir, progress,
+                      None if plain is None else np.asarray(plain, dtype=bool)[1::2])
 
 
-def _train_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, progress) -> TrainedMap:
+def _train_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain=None) -> TrainedMap:
+    """``plain``: optional boolean mask of the held-out rows from the task's own trajectories
+    (their nMSE becomes ``nmse_plain``)."""
     path = Path(model_dir) / f"{kind}_{key}.lwpr.npz"
     meta_path = path.with_suffix(".json")
     t0 = time.perf_counter()
     model, train_seconds, problem, meta = _cached_model(path, meta_path, X_train.shape[1], Y_train.shape[1])
-    digest = _held_out_digest(X_test, Y_test)
-    err = None
+    digest = _held_out_digest(X_test, Y_test, plain)
+    err = err_plain = None
     if model is not None:
         # The file's digest matched: the model is the one saved, whose held-out nMSE (finite
         # predictions) was recorded with it for this held-out data; otherwise predict once.
-        err = _recorded_nmse(meta, digest, Y_test.shape[1])
-        if err is None:
+        recorded = _recorded_nmse(meta, digest, Y_test.shape[1], plain)
+        if recorded is not None:
+            err, err_plain = recorded
+        else:
             y_hat = model.predict(X_test)
             if not np.isfinite(y_hat).all():
                 model, problem = None, "non-finite predictions on the held-out data"
             else:
-                err = nmse(Y_test, np.asarray(y_hat).reshape(Y_test.shape)).tolist()
-                atomic_write_text(meta_path, json.dumps(dict(meta, held_out={"sha256": digest, "nmse": err})))
+                err, err_plain = _held_out_nmse(Y_test, y_hat, plain)
+                atomic_write_text(meta_path, json.dumps(dict(meta, held_out={
+                    "sha256": digest, "nmse": err, "nmse_plain": err_plain})))
     cached = model is not None
     if problem is not None:
         print(f"  {kind}: cached model {path} unusable: {problem}; retraining", file=sys.stderr, flush=True)
@@ -194,14 +215,14 @@ def _train_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, p
                       f"{Y_train.shape[1]})", "epoch", enabled=progress) as bar:
             model.fit(X_train, Y_train, on_epoch=lambda k: bar.update(1))
         train_seconds = time.perf_counter() - t0
-        y_hat = model.predict(X_test)
-        err = nmse(Y_test, np.asarray(y_hat).reshape(Y_test.shape)).tolist()
-        _save_model(path, meta_path, model, kind, params, train_seconds, {"sha256": digest, "nmse": err})
+        err, err_plain = _held_out_nmse(Y_test, model.predict(X_test), plain)
+        _save_model(path, meta_path, model, kind, params, train_seconds,
+                    {"sha256": digest, "nmse": err, "nmse_plain": err_plain})
     rfs = [int(n) for n in np.atleast_1d(model.n_receptive_fields_)]
     if progress:
         how = "loaded" if cached else f"trained in {train_seconds:.1f} s"
         print(f"  {kind}: {how}; held-out nMSE {np.round(err, 6).tolist()}, RFs {rfs}", file=sys.stderr, flush=True)
-    return TrainedMap(model, err, rfs, train_seconds, cached, path=path)
+    return TrainedMap(model, err, rfs, train_seconds, cached, nmse_plain=err_plain, path=path)
 
 
 def evaluate_map(tm: TrainedMap, data_paths, load_xy, progress: bool = True, label: str = "") -> list[float]:
@@ -239,11 +260,9 @@ def train_linear_in_mass(kind: str, dataset: Dataset, target: str, params: LwprP
     for m in (m1, m2):
         i = dataset.masses.index(m)
         X, Y = dataset.x(i), dataset.contexts[i][target]
-        tm = train_map(f"{kind}_m{m:g}", X, Y, params, _key(kind, dataset.context_digests(i), params), model_dir, progress)
+        tm = train_map(f"{kind}_m{m:g}", X, Y, params, _key(kind, dataset.context_digests(i), params), model_dir,
+                       progress, plain=dataset.plain[i] if dataset.copies else None)
         if dataset.copies:
-            plain = dataset.plain[i][1::2]
-            y_hat = np.asarray(tm.model.predict(X[1::2][plain])).reshape(-1, Y.shape[1])
-            tm.nmse_plain = nmse(Y[1::2][plain], y_hat).tolist()
             if progress:
                 print(f"    on the task's own trajectories: held-out nMSE {np.round(tm.nmse_plain, 6).tolist()}",
                       file=sys.stderr, flush=True)
@@ -259,9 +278,6 @@ def train_direct(dataset: Dataset, params: LwprParams, model_dir: Path = DEFAULT
     X_train, Y_train = (np.vstack([h[0][k] for h in halves]) for k in ("X", "Y"))
     X_test, Y_test = (np.vstack([h[1][k] for h in halves]) for k in ("X", "Y"))
     key = _key("direct", dataset.file_digests(), params)
-    tm = _train_map("direct", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress)
-    if dataset.copies:
-        plain = np.concatenate([dataset.plain[i][1::2] for i in range(len(dataset.masses))])
-        y_hat = np.asarray(tm.model.predict(X_test[plain])).reshape(-1, Y_test.shape[1])
-        tm.nmse_plain = nmse(Y_test[plain], y_hat).tolist()
-    return tm
+    plain = np.concatenate([np.asarray(dataset.plain[i], dtype=bool)[1::2] for i in range(len(dataset.masses))]) \
+        if dataset.copies else None
+    return _train_map("direct", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain)
