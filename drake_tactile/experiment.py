@@ -221,7 +221,7 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
     # finds it (a failed helper only means train_direct trains it itself).
     helper = None
     if "direct" in wanted and wanted & {"torque", "sensor"} and config.learning.direct_dagger_rounds == 0 \
-            and config.data.workers > 1:
+            and config.data.workers > 1 and not multiprocessing.current_process().daemon:
         dataset(config.learning.direct_masses, "direct")
         helper = multiprocessing.get_context("spawn").Process(target=_train_direct_job, args=(config,),
                                                                name="train_direct")
