@@ -1,13 +1,15 @@
 #!/usr/bin/env python3
 """Per-step cost of each strategy's test diagram against the plant alone (one run, ratios).
 
-    python benchmarks/step_cost.py [--task ball] [--steps 2000] [--repeats 3]
+    python benchmarks/step_cost.py [--task ball] [--steps 2000] [--repeats 5]
     python benchmarks/step_cost.py --strategies dynamics,tactile --set control.estimator=linearized
 
 Every diagram advances in 1 ms chunks with the mass schedule applied between chunks, as a
 test trial does (drake_tactile.simulation.run_trial). Baselines: the bare plant (arm torque
 input fixed, no sensing) and the station alone (plant + the configured sensing model, arm
-torque fixed). The last line is one JSON object.
+torque fixed). Each figure is the minimum over ``--repeats`` rounds, every round running all
+the diagrams in turn, so a change of the machine's load hits them alike (ratios in one run).
+The last line is one JSON object.
 """
 
 import argparse
@@ -28,14 +30,17 @@ from drake_tactile.strategies import build_test_rig, reset_rig
 from drake_tactile.trajectories import joint_trajectory
 
 
-def _time(simulator, advance, n, repeats, reset):
-    best = []
+def _time_interleaved(subjects: dict, n: int, repeats: int) -> dict:
+    """us/step of each subject (reset(), advance(n)): the minimum over ``repeats`` rounds, each
+    round running every subject once in turn (a change of the machine's load hits all alike)."""
+    best = {name: np.inf for name in subjects}
     for _ in range(repeats):
-        reset()
-        t0 = time.perf_counter()
-        advance(n)
-        best.append((time.perf_counter() - t0) / n * 1e6)
-    return float(np.median(best))
+        for name, (reset, advance) in subjects.items():
+            reset()
+            t0 = time.perf_counter()
+            advance(n)
+            best[name] = min(best[name], (time.perf_counter() - t0) / n * 1e6)
+    return {name: float(v) for name, v in best.items()}
 
 
 def bare_plant(cfg, q0, masses):
@@ -65,7 +70,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", default="ball")
     p.add_argument("--steps", type=int, default=2000)
-    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="config override, e.g. control.estimator=linearized (repeatable)")
     p.add_argument("--strategies", help="comma-separated subset (default: all of the task's)")
@@ -87,7 +92,7 @@ def main() -> None:
             plant_mass(k)
             plant_sim.AdvanceTo((k + 1) * cfg.scene.time_step)
 
-    results = {"plant_alone": _time(plant_sim, advance_plant, n, args.repeats, reset_plant)}
+    subjects = {"plant_alone": (reset_plant, advance_plant)}
 
     # The station alone (plant + sensing), its actuation fixed.
     builder = DiagramBuilder()
@@ -101,13 +106,14 @@ def main() -> None:
         station.GetInputPort("arm.actuation").FixValue(station.system.GetMyMutableContextFromRoot(ctx), tau_hold)
         station_sim.Initialize()
 
-    results["station_alone"] = _time(station_sim, lambda steps: run_trial(
-        station_sim, station, steps, lambda k, t: masses[k]), n, args.repeats, reset_station)
+    subjects["station_alone"] = (reset_station, lambda steps: run_trial(
+        station_sim, station, steps, lambda k, t: masses[k]))
     for strategy in cfg.strategies:
         rig = build_test_rig(strategy, cfg, jt, models)
-        results[strategy] = _time(rig.simulator, lambda steps, rig=rig: run_trial(
-            rig.simulator, rig.station, steps, lambda k, t: masses[k]), n, args.repeats,
-            lambda rig=rig: reset_rig(rig, cfg, masses[0], seed=0))
+        subjects[strategy] = (lambda rig=rig: reset_rig(rig, cfg, masses[0], seed=0),
+                              lambda steps, rig=rig: run_trial(rig.simulator, rig.station, steps,
+                                                               lambda k, t: masses[k]))
+    results = _time_interleaved(subjects, n, args.repeats)
     base = results["plant_alone"]
     print(f"{'diagram':>14} {'us/step':>9} {'added us/step':>14} {'x plant':>8}")
     for k, v in results.items():
