@@ -559,6 +559,17 @@ def train_output(V, PR, A, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, i
 
 
 @njit(cache=True)
+def _first_dimension_q(A, m, nk, x, qbuf):
+    """qbuf[k] = the first dimension's term of q, (x - c_0)^2 D_00, for the RFs k < nk of
+    output m (0.0 + the term, as the sums over dimensions start), scanning ``A`` contiguously."""
+    for k in range(nk):
+        qbuf[k] = 0.0
+    for k in range(nk):
+        d = x - A[m, AC, 0, k]
+        qbuf[k] += d * d * A[m, ADD, 0, k]
+
+
+@njit(cache=True)
 def _candidate_q(A, m, nk, xn, qcut, qbuf, cbuf):
     """Diagonal metric: the RFs k < nk of output m that can have q <= qcut, their indices
     ascending in cbuf[:nc] (nc returned) and their q = (xn-c)' D (xn-c) in qbuf[k].
@@ -569,12 +580,7 @@ def _candidate_q(A, m, nk, xn, qcut, qbuf, cbuf):
     q is dropped, as the prediction skips it). The first dimension runs over all RFs
     (contiguous); later ones only over the survivors."""
     N = xn.shape[0]
-    x = xn[0]
-    for k in range(nk):
-        qbuf[k] = 0.0
-    for k in range(nk):
-        d = x - A[m, AC, 0, k]
-        qbuf[k] += d * d * A[m, ADD, 0, k]
+    _first_dimension_q(A, m, nk, xn[0], qbuf)
     nc = 0
     for k in range(nk):
         if qbuf[k] <= qcut:
@@ -898,12 +904,7 @@ def _candidate_q_packed(P, A, m, nk, xn, qcut, qbuf, cbuf):
     survivor's remaining dimensions read from its pack row, in order 0..N-1, until its
     partial sum exceeds qcut."""
     N = xn.shape[0]
-    x = xn[0]
-    for k in range(nk):
-        qbuf[k] = 0.0
-    for k in range(nk):
-        d = x - A[m, AC, 0, k]
-        qbuf[k] += d * d * A[m, ADD, 0, k]
+    _first_dimension_q(A, m, nk, xn[0], qbuf)
     nc = 0
     for k in range(nk):
         q = qbuf[k]
