@@ -26,6 +26,7 @@ signals):
 import dataclasses
 import multiprocessing
 import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -36,7 +37,7 @@ from drake_tactile.artifacts import ResultsFolder
 from drake_tactile.claims import write_claims
 from drake_tactile.config import ExperimentConfig, SceneConfig, config_hash, dump_config
 from drake_tactile.data import CollectionConfigs, collect, load_dataset
-from drake_tactile.learning import evaluate_map, train_direct, train_linear_in_mass
+from drake_tactile.learning import direct_model_path, evaluate_map, train_direct, train_linear_in_mass
 from drake_tactile.metrics import TAIL, mass_var_floor, push_metrics, trial_metrics
 from drake_tactile.page import write_index
 from drake_tactile.progress import Progress, report, shared_progress
@@ -216,16 +217,15 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
                         | (set(config.learning.direct_masses) if "direct" in wanted else set()))
     if val_masses:
         collect(config.task, val_masses, config.validation_trajectories, cc, progress=progress)
-    # The direct map trains in a second process (its data recorded first) while the
+    # An untrained direct map trains in a second process (its data recorded first) while the
     # linear-in-mass maps train here; it lands in the model cache, where train_direct below
     # finds it (a failed helper only means train_direct trains it itself).
     helper = None
     if "direct" in wanted and wanted & {"torque", "sensor"} and config.learning.direct_dagger_rounds == 0 \
-            and config.data.workers > 1 and not multiprocessing.current_process().daemon:
-        dataset(config.learning.direct_masses, "direct")
-        helper = multiprocessing.get_context("spawn").Process(target=_train_direct_job, args=(config,),
-                                                               name="train_direct")
-        helper.start()
+            and config.data.workers > 1 and not multiprocessing.current_process().daemon \
+            and not direct_model_path(dataset(config.learning.direct_masses, "direct"),
+                                      config.learning.direct).exists():
+        helper = _start_direct_training(config)
     for kind, target, noise_var in (("torque", "tau", noise_tau), ("sensor", "s", noise_s)):
         if kind in wanted:
             model, maps = train_linear_in_mass(kind, dataset([m1, m2], kind), target, getattr(config.learning, kind),
@@ -234,10 +234,10 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
             for m, tm in zip((m1, m2), maps):
                 record(f"{kind}_m{m:g}", tm, [m], lambda d, i, target=target: (d.x(i), d.contexts[i][target]))
     if helper is not None:
-        helper.join()
-        if helper.exitcode != 0:
-            print(f"  direct: the training process exited with code {helper.exitcode}; training here",
-                  file=sys.stderr, flush=True)
+        code = helper.wait()
+        if code != 0:
+            print(f"  direct: the training process exited with code {code}; training here", file=sys.stderr,
+                  flush=True)
     if "direct" in wanted:
         base = dataset(config.learning.direct_masses, "direct")
         rounds = config.learning.direct_dagger_rounds
@@ -262,8 +262,23 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
     return models, regression
 
 
-def _train_direct_job(config: ExperimentConfig) -> None:
-    """prepare_models' helper process: the direct map trained (or found) in the model cache."""
+def _start_direct_training(config: ExperimentConfig) -> subprocess.Popen:
+    """prepare_models' helper: a fresh interpreter (not a multiprocessing child, which would
+    re-run the caller's main module) that trains the direct map into the model cache; the
+    config goes in on its stdin as YAML."""
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; from drake_tactile.experiment import "
+                             "_train_direct_main; _train_direct_main(sys.stdin.read())"],
+                            stdin=subprocess.PIPE, text=True)
+    proc.stdin.write(dump_config(config))
+    proc.stdin.close()
+    return proc
+
+
+def _train_direct_main(config_yaml: str) -> None:
+    """The helper's body: the config (YAML) -> the direct map trained (or found) in the cache."""
+    from pydrake.common.yaml import yaml_load_typed
+
+    config = yaml_load_typed(schema=ExperimentConfig, data=config_yaml)
     base = load_dataset(config.task, config.learning.direct_masses, config.training_trajectories,
                         collection_configs(config), copies=config.learning.excited_copies("direct"), progress=False)
     train_direct(base, config.learning.direct, progress=False)

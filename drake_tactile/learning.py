@@ -271,13 +271,22 @@ def train_linear_in_mass(kind: str, dataset: Dataset, target: str, params: LwprP
     return model, maps
 
 
+def _direct_key(dataset: Dataset, params: LwprParams) -> str:
+    return _key("direct", dataset.file_digests(), params)
+
+
+def direct_model_path(dataset: Dataset, params: LwprParams, model_dir: Path = DEFAULT_MODEL_DIR) -> Path:
+    """Where :func:`train_direct` caches the direct map of ``dataset`` and ``params``."""
+    return Path(model_dir) / f"direct_{_direct_key(dataset, params)}.lwpr.npz"
+
+
 def train_direct(dataset: Dataset, params: LwprParams, model_dir: Path = DEFAULT_MODEL_DIR, progress: bool = True):
     """The direct map (x, s) -> tau on all contexts of ``dataset``, unlabelled. The paper's
     split is applied per context (even samples of every context train)."""
     halves = [split_alternate({"X": dataset.xs(i), "Y": dataset.contexts[i]["tau"]}) for i in range(len(dataset.masses))]
     X_train, Y_train = (np.vstack([h[0][k] for h in halves]) for k in ("X", "Y"))
     X_test, Y_test = (np.vstack([h[1][k] for h in halves]) for k in ("X", "Y"))
-    key = _key("direct", dataset.file_digests(), params)
+    key = _direct_key(dataset, params)
     plain = np.concatenate([np.asarray(dataset.plain[i], dtype=bool)[1::2] for i in range(len(dataset.masses))]) \
         if dataset.copies else None
     return _train_map("direct", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain)
