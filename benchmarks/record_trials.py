@@ -10,6 +10,11 @@ drake_tactile.experiment.run_test_trial (applied torque, hand path, sensor value
 estimate, oracle torque) and its metrics, per strategy, max abs difference.
 """
 
+from drake_tactile.allocator import preload_fast_allocator
+
+if __name__ == "__main__":
+    preload_fast_allocator()  # re-executes on a faster malloc if one is installed, before the heavy imports
+
 import argparse
 
 import numpy as np

@@ -20,6 +20,11 @@ the Python way and fused, the DirectMap prediction, the oracle's torque, and
 ``Station.set_object_mass``. The last line is one JSON object.
 """
 
+from drake_tactile.allocator import preload_fast_allocator
+
+if __name__ == "__main__":
+    preload_fast_allocator()  # re-executes on a faster malloc if one is installed, before the heavy imports
+
 import argparse
 import cProfile
 import json

@@ -9,8 +9,15 @@ test trial does (drake_tactile.simulation.run_trial). Baselines: the bare plant 
 input fixed, no sensing) and the station alone (plant + the configured sensing model, arm
 torque fixed). Each figure is the minimum over ``--repeats`` rounds, every round running all
 the diagrams in turn, so a change of the machine's load hits them alike (ratios in one run).
-The last line is one JSON object.
+The process runs on the allocator drake_tactile.allocator picks, as the experiment does
+(printed; ``DRAKE_TACTILE_ALLOCATOR=system`` times glibc's malloc). The last line is one
+JSON object.
 """
+
+from drake_tactile.allocator import active_allocator, preload_fast_allocator
+
+if __name__ == "__main__":
+    preload_fast_allocator()  # re-executes on a faster malloc if one is installed, before the heavy imports
 
 import argparse
 import json
@@ -115,10 +122,12 @@ def main() -> None:
                                                                lambda k, t: masses[k]))
     results = _time_interleaved(subjects, n, args.repeats)
     base = results["plant_alone"]
+    allocator = active_allocator()
+    print(f"allocator: {allocator} (DRAKE_TACTILE_ALLOCATOR=system for glibc's)")
     print(f"{'diagram':>14} {'us/step':>9} {'added us/step':>14} {'x plant':>8}")
     for k, v in results.items():
         print(f"{k:>14} {v:9.1f} {v - base:14.1f} {v / base:8.2f}")
-    print(json.dumps({"task": cfg.task, "steps": n, "us_per_step": results,
+    print(json.dumps({"task": cfg.task, "steps": n, "allocator": allocator, "us_per_step": results,
                       "added_us_per_step": {k: v - base for k, v in results.items()}}))
 
 

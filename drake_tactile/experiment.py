@@ -463,8 +463,10 @@ def versions() -> dict:
     import numpy
     import pydrake
 
+    from drake_tactile.allocator import active_allocator
+
     return {"python": platform.python_version(), "drake": getattr(pydrake, "__version__", "unknown"),
-            "numpy": numpy.__version__}
+            "numpy": numpy.__version__, "allocator": active_allocator()}
 
 
 def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: Path | None = None,

@@ -16,6 +16,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from drake_tactile.allocator import preload_fast_allocator  # noqa: E402
+
+if __name__ == "__main__":
+    preload_fast_allocator()  # re-executes on a faster malloc if one is installed, before the heavy imports
+
 from drake_tactile.config import TASKS, add_config_arguments, config_from_args  # noqa: E402
 from drake_tactile.data import DEFAULT_CACHE_DIR, collect  # noqa: E402
 from drake_tactile.experiment import collection_configs  # noqa: E402

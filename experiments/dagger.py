@@ -16,6 +16,11 @@ every round, and a rerun reuses the rounds (and the reference) whose config it a
 holds. Progress goes to stderr. Exit code 0, 1 if some trials failed, 2 on bad input.
 """
 
+from drake_tactile.allocator import preload_fast_allocator
+
+if __name__ == "__main__":
+    preload_fast_allocator()  # re-executes on a faster malloc if one is installed, before the heavy imports
+
 import argparse
 import sys
 import time

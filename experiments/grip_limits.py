@@ -10,6 +10,11 @@ within ``control.object_loss_m`` of the grasp centre (drake_tactile.inspection.g
 bisection to 0.01 N). Prints a table; the last line is one JSON object.
 """
 
+from drake_tactile.allocator import preload_fast_allocator
+
+if __name__ == "__main__":
+    preload_fast_allocator()  # re-executes on a faster malloc if one is installed, before the heavy imports
+
 import argparse
 import json
 import sys

@@ -10,6 +10,11 @@ HTML file in a browser (no server needed); append #t=2.5 to its URL to open it p
 t = 2.5 s.
 """
 
+from drake_tactile.allocator import preload_fast_allocator
+
+if __name__ == "__main__":
+    preload_fast_allocator()  # re-executes on a faster malloc if one is installed, before the heavy imports
+
 import argparse
 import sys
 import time

@@ -16,6 +16,11 @@ value parsed as YAML). Exit code: 0 all trials ok, 1 some trials failed (recorde
 metrics.json with a reason), 2 bad input.
 """
 
+from drake_tactile.allocator import preload_fast_allocator
+
+if __name__ == "__main__":
+    preload_fast_allocator()  # re-executes on a faster malloc if one is installed, before the heavy imports
+
 import argparse
 import sys
 import time

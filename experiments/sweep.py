@@ -27,6 +27,11 @@ and pass --scheduler tcp://HOST:8786. The client (this script) writes OUT; worke
 only the data/model cache of their machine.
 """
 
+from drake_tactile.allocator import preload_fast_allocator
+
+if __name__ == "__main__":
+    preload_fast_allocator()  # re-executes on a faster malloc if one is installed, before the heavy imports
+
 import argparse
 import json
 import os
