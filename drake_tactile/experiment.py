@@ -382,17 +382,28 @@ def _oracle(scene_config: SceneConfig) -> OracleFeedforward:
     return _ORACLES[key]
 
 
-def _trial_worker(args):
-    config_yaml, jobs, out_dir = args
+_WORKER: dict = {}
+"""In a trial worker: the config, the models, the built rigs and the output folder (set by
+:func:`_init_trial_worker`)."""
+
+
+def _init_trial_worker(progress_init, progress_args, config_yaml: str, out_dir: str) -> None:
     from drake_tactile.config import ExperimentConfig as EC
     from pydrake.common.yaml import yaml_load_typed
 
+    progress_init(*progress_args)
     config = yaml_load_typed(schema=EC, data=config_yaml)
     models, _ = prepare_models(config, progress=False)
-    rigs: dict = {}
+    _WORKER.update(config=config, models=models, rigs={}, out=Path(out_dir))
+
+
+def _run_combo(jobs) -> list[dict]:
+    """The trials ``jobs`` of one (strategy, trajectory) in this worker (:data:`_WORKER`): one
+    rig built for all of them and dropped after."""
+    w = _WORKER
     results = []
     for strategy, trajectory, trial in jobs:
-        rec = run_guarded_trial(config, models, strategy, trajectory, trial, rigs, Path(out_dir))
+        rec = run_guarded_trial(w["config"], w["models"], strategy, trajectory, trial, w["rigs"], w["out"])
         results.append(rec)
         if rec["status"] == "ok":
             report(f"{strategy} {trajectory:g}: {rec['ee_tracking_rmse_m'] * 1e3:.3f} mm")
@@ -400,7 +411,18 @@ def _trial_worker(args):
             report(f"{strategy} {trajectory:g}: failed")
             print(f"  {strategy} traj {trajectory:g} trial {trial}: FAILED: {rec['reason']}", file=sys.stderr,
                   flush=True)
+    w["rigs"].clear()
     return results
+
+
+def combos(jobs) -> list[list]:
+    """``jobs`` (strategy, trajectory, trial) grouped by (strategy, trajectory), the groups in
+    decreasing order of their strategy's ``cost_hint`` times their trial count (longest
+    first: on a pool that hands out one group at a time, the last to finish is a short one)."""
+    groups: dict = {}
+    for job in jobs:
+        groups.setdefault(job[:2], []).append(job)
+    return sorted(groups.values(), key=lambda g: -REGISTRY[g[0][0]].cost_hint * len(g))
 
 
 def trace_name(strategy: str, trajectory: float, trial: int) -> str:
@@ -460,12 +482,17 @@ def object_lost(config: ExperimentConfig, traces: dict) -> str | None:
 
 
 def versions() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+
     import numpy
-    import pydrake
 
     from drake_tactile.allocator import active_allocator
 
-    return {"python": platform.python_version(), "drake": getattr(pydrake, "__version__", "unknown"),
+    try:
+        drake = version("drake")
+    except PackageNotFoundError:  # a pydrake built from source
+        drake = "unknown"
+    return {"python": platform.python_version(), "drake": drake,
             "numpy": numpy.__version__, "allocator": active_allocator()}
 
 
@@ -498,16 +525,20 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: 
         workers = max(1, min(config.data.workers, len(jobs)))
         _log(f"[3/4] {len(jobs)} test trials on {workers} worker(s)")
         t0 = time.perf_counter()
-        chunks = [jobs[i::workers] for i in range(workers)]
+        groups = combos(jobs)
         cfg_yaml = dump_config(config)
         ctx, bar = multiprocessing.get_context("spawn"), Progress(len(jobs), "trials", "trial")
         with shared_progress(bar, ctx) as (init, initargs):
             if workers == 1:
-                results = _trial_worker((cfg_yaml, jobs, str(out)))
+                _WORKER.update(config=config, models=models, rigs={}, out=out)
+                results = [r for g in groups for r in _run_combo(g)]
+                _WORKER.clear()
             else:
-                with ctx.Pool(workers, initializer=init, initargs=initargs) as pool:
-                    results = [r for part in pool.map(_trial_worker, [(cfg_yaml, c, str(out)) for c in chunks])
-                               for r in part]
+                # One (strategy, trajectory) at a time to whichever worker is free: each
+                # builds only the rigs of the groups it runs.
+                with ctx.Pool(min(workers, len(groups)), initializer=_init_trial_worker,
+                              initargs=(init, initargs, cfg_yaml, str(out))) as pool:
+                    results = [r for part in pool.imap_unordered(_run_combo, groups) for r in part]
         bar.close(f"trials: {len(jobs)} in {bar.elapsed:.1f} s on {workers} worker(s)")
         t_test = time.perf_counter() - t0
         order = {(s, tr, k): i for i, (s, tr, k) in enumerate(jobs)}

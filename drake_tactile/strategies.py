@@ -123,18 +123,21 @@ class StrategySpec:
     label: str
     color: str
     linestyle: str
+    cost_hint: float = 1.0
+    """Roughly its test trial's time a step [ms] (``benchmarks/step_cost.py``, plant
+    included); only orders the trials, longest first (:func:`drake_tactile.experiment.combos`)."""
 
 
 REGISTRY: dict[str, StrategySpec] = {}
 
 
 def strategy(name: str, *, tasks=TASKS, needs=(), estimates_mass=False, integral=False, label=None,
-             color="k", linestyle="-"):
+             color="k", linestyle="-", cost_hint=1.0):
     """Registers ``add_<name>(builder, station, ctx) -> StrategyParts`` under ``name``."""
 
     def register(add):
         REGISTRY[name] = StrategySpec(name, add, tuple(tasks), tuple(needs), estimates_mass, integral,
-                                      label or name, color, linestyle)
+                                      label or name, color, linestyle, float(cost_hint))
         return add
 
     return register
@@ -159,7 +162,7 @@ def strategies_for(task: str) -> list[str]:
 # ----------------------------------------------------------------------------- strategies
 
 
-@strategy("pid_low_gain", integral=True, label="low-gain PID", color="tab:gray", linestyle=":")
+@strategy("pid_low_gain", integral=True, label="low-gain PID", color="tab:gray", linestyle=":", cost_hint=0.15)
 def add_pid_low_gain(builder, station, ctx):
     ff = builder.AddNamedSystem("no_feedforward", ConstantVectorSource(np.zeros(station.n_joints)))
     return StrategyParts(ff.get_output_port())
@@ -173,7 +176,8 @@ def _planned_torque_map(builder, ctx):
     return tmap
 
 
-@strategy("fixed_mass", tasks=("ball",), needs=("torque",), label="fixed mass", color="tab:orange", linestyle="-.")
+@strategy("fixed_mass", tasks=("ball",), needs=("torque",), label="fixed mass", color="tab:orange", linestyle="-.",
+          cost_hint=0.14)
 def add_fixed_mass(builder, station, ctx):
     tmap = _planned_torque_map(builder, ctx)
     m_fixed = builder.AddNamedSystem("fixed_mass", ConstantVectorSource([ctx.config.control.fixed_mass]))
@@ -213,18 +217,18 @@ def _add_kalman_pathway(builder, station, ctx, obs_model: LinearInMassModel, obs
     return StrategyParts(tmap.GetOutputPort("tau"), estimate.get_output_port(0), reset)
 
 
-@strategy("dynamics", needs=("torque",), estimates_mass=True, label="dynamics", color="tab:blue")
+@strategy("dynamics", needs=("torque",), estimates_mass=True, label="dynamics", color="tab:blue", cost_hint=0.25)
 def add_dynamics(builder, station, ctx):
     return _add_kalman_pathway(builder, station, ctx, ctx.models.torque, station.GetOutputPort("arm.torque_measured"))
 
 
 @strategy("tactile", needs=("torque", "sensor"), estimates_mass=True, label="tactile", color="tab:green",
-          linestyle="--")
+          linestyle="--", cost_hint=0.28)
 def add_tactile(builder, station, ctx):
     return _add_kalman_pathway(builder, station, ctx, ctx.models.sensor, station.GetOutputPort("tactile.s"))
 
 
-@strategy("direct", needs=("direct",), label="direct", color="tab:purple")
+@strategy("direct", needs=("direct",), label="direct", color="tab:purple", cost_hint=0.42)
 def add_direct(builder, station, ctx):
     dmap = builder.AddNamedSystem("direct_map", DirectMap(ctx.models.direct, n_x=3 * station.n_joints,
                                                           n_s=len(station.scene.pad_joints)))
@@ -233,7 +237,7 @@ def add_direct(builder, station, ctx):
     return StrategyParts(dmap.tau_port)
 
 
-@strategy("oracle", label="oracle (exact ID)", color="tab:red", linestyle=":")
+@strategy("oracle", label="oracle (exact ID)", color="tab:red", linestyle=":", cost_hint=0.2)
 def add_oracle(builder, station, ctx):
     oracle = builder.AddNamedSystem("oracle", OracleFeedforward(ctx.config.scene))
     builder.Connect(ctx.desired, oracle.GetInputPort("x_desired"))
@@ -249,7 +253,8 @@ def _mass_estimate(builder, mass: OutputPort, variance: OutputPort) -> OutputPor
     return estimate.get_output_port(0)
 
 
-@strategy("inertial", estimates_mass=True, label="inertial (EKF, 10 params)", color="tab:brown", linestyle="-")
+@strategy("inertial", estimates_mass=True, label="inertial (EKF, 10 params)", color="tab:brown", linestyle="-",
+          cost_hint=0.66)
 def add_inertial(builder, station, ctx):
     c, dt = ctx.config.control, ctx.config.scene.time_step
     mb, sensing = c.model_based, station.sensing
@@ -275,7 +280,8 @@ def add_inertial(builder, station, ctx):
                          reset, logs={"pi_hat": est.pi_port})
 
 
-@strategy("tactile_physics", estimates_mass=True, label="tactile physics", color="tab:olive", linestyle="--")
+@strategy("tactile_physics", estimates_mass=True, label="tactile physics", color="tab:olive", linestyle="--",
+          cost_hint=0.37)
 def add_tactile_physics(builder, station, ctx):
     c, dt = ctx.config.control, ctx.config.scene.time_step
     if not (station.sensing.tactile_noise_std > 0 or c.model_based.force_model_std > 0):

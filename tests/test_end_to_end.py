@@ -70,3 +70,19 @@ def test_quick_run_with_the_linearized_estimator(tmp_path):
         assert math.isfinite(lin["mass_nmse"])
         assert lin["ee_tracking_rmse_m"] < 2.0 * exact["ee_tracking_rmse_m"]
         assert lin["mass_nmse"] < 10.0 * exact["mass_nmse"] + 1e-3
+
+
+def test_trials_are_grouped_by_strategy_and_trajectory_longest_first():
+    from drake_tactile.experiment import combos
+    from drake_tactile.strategies import REGISTRY
+
+    jobs = [(s, tr, k) for s in ("pid_low_gain", "inertial", "dynamics") for tr in (0.9, 1.0) for k in range(2)]
+    jobs.append(("oracle", 1.0, 0))
+    groups = combos(jobs)
+    # every job exactly once, each group one (strategy, trajectory) with its trials in order
+    assert sorted(j for g in groups for j in g) == sorted(jobs)
+    assert all(len({j[:2] for j in g}) == 1 and [j[2] for j in g] == sorted(j[2] for j in g) for g in groups)
+    assert len(groups) == 7
+    work = [REGISTRY[g[0][0]].cost_hint * len(g) for g in groups]
+    assert work == sorted(work, reverse=True)
+    assert groups[0][0][0] == "inertial" and groups[-1] == [("oracle", 1.0, 0)]
