@@ -93,6 +93,7 @@ from pydrake.multibody.tree import (
 )
 from pydrake.systems.framework import DiagramBuilder
 
+from drake_tactile import _inertial_kernels as _kernels
 from drake_tactile.config import SceneConfig
 from drake_tactile.scene import Scene, build_scene, place_object
 
@@ -107,6 +108,7 @@ BALL_RADIUS = 0.03
 """The ball's radius [m] (models/sdf/ball.sdf): the reference length of the scaling."""
 
 _I_INDEX = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+_ZERO3 = np.zeros(3)
 
 
 # --------------------------------------------------------------------------- pi <-> inertia
@@ -210,38 +212,15 @@ def pi_from_theta(theta) -> np.ndarray:
     return pi_from_pseudo_inertia(U @ U.T)
 
 
-# The linear map from a symmetric 4 x 4 J to pi, as a (10, 16) matrix on J.ravel().
-def _pseudo_to_pi_matrix() -> np.ndarray:
-    A = np.zeros((10, 16))
-    for k in range(16):
-        E = np.zeros(16)
-        E[k] = 1.0
-        E = E.reshape(4, 4)
-        A[:, k] = pi_from_pseudo_inertia(0.5 * (E + E.T))
-    return A
-
-
-_J_TO_PI = _pseudo_to_pi_matrix()
-# theta_k (k = 1..9) moves the single entry (i_k, j_k) of U.
-_U_ROW = np.array([0, 1, 2, 0, 1, 0, 0, 1, 2])
-_U_COL = np.array([0, 1, 2, 1, 2, 2, 3, 3, 3])
-
-
 def pi_theta_jacobian(theta) -> tuple[np.ndarray, np.ndarray]:
     """(pi, d pi / d theta (10 x 10)) at ``theta``, analytically: with dU_k = dU/dtheta_k,
     dJ_k = dU_k U^T + U dU_k^T, and pi linear in J. dU/dalpha = U; dU/dd_i has the single
-    entry U[i, i] at (i, i); dU/ds_ij, dU/dt_i the single entry e^alpha at their place."""
+    entry U[i, i] at (i, i); dU/ds_ij, dU/dt_i the single entry e^alpha at their place
+    (compiled: :func:`drake_tactile._inertial_kernels.pi_theta_jacobian_into`)."""
     theta = _check_theta(theta)
-    U = cholesky_factor(theta)
-    J = U @ U.T
-    value = np.full(9, np.exp(theta[0]))
-    value[:3] = U[_U_ROW[:3], _U_COL[:3]]
-    # Row i_k of dU_k U^T is value_k * U[:, j_k]^T.
-    dJ = np.zeros((10, 4, 4))
-    dJ[0] = J  # half of dJ_alpha = 2 U U^T, doubled by the symmetrisation below
-    dJ[1 + np.arange(9), _U_ROW, :] = value[:, None] * U[:, _U_COL].T
-    dJ = dJ + dJ.transpose(0, 2, 1)
-    return _J_TO_PI @ J.ravel(), _J_TO_PI @ dJ.reshape(10, 16).T
+    pi, jac = np.empty(10), np.empty((10, 10))
+    _kernels.pi_theta_jacobian_into(theta, pi, jac)
+    return pi, jac
 
 
 def theta_from_pi(pi) -> np.ndarray:
@@ -395,14 +374,17 @@ class PayloadRegressor:
         """(Y (3 x 10), tau_arm (3)) at x; ``method`` one of :data:`METHODS`."""
         x = _check_x(x)
         if method == "newton_euler":
+            plant, G, W = self.plant, self.scene.grasp_frame, self.plant.world_frame()
             vdot = self._set(self._ctx, x)
-            self.plant.CalcForceElementsContribution(self._ctx, self._forces)
-            tau_arm = self.plant.CalcInverseDynamics(self._ctx, vdot, self._forces)[self._arm_v] + self._damping * x[3:6]
-            J, R_WG, w, al, a = self._kinematics(x)
-            A = wrench_regressor(w, al, a)
-            # Spatial force in G -> world (rotate both halves), then tau = J^T F_W.
-            JG = np.concatenate([R_WG.T @ J[:3], R_WG.T @ J[3:]])  # J expressed in G
-            return JG.T @ A, tau_arm
+            plant.CalcForceElementsContribution(self._ctx, self._forces)
+            tau_arm = plant.CalcInverseDynamics(self._ctx, vdot, self._forces)[self._arm_v] + self._damping * x[3:6]
+            J = plant.CalcJacobianSpatialVelocity(self._ctx, JacobianWrtVariable.kV, G, _ZERO3, W, W)[:, self._arm_v]
+            bias = plant.CalcBiasSpatialAcceleration(self._ctx, JacobianWrtVariable.kV, G, _ZERO3, W, W)
+            R_WG = G.CalcPoseInWorld(self._ctx).rotation().matrix()
+            Y = np.empty((3, 10))
+            # Y = J_G^T A(w, al, a): _kinematics and wrench_regressor, compiled.
+            _kernels.grasp_regressor_into(J, R_WG, bias.rotational(), bias.translational(), self._gravity, x, Y)
+            return Y, tau_arm
         if method == "inverse_dynamics":
             return self._regressor_id(x), self.tau_arm(x)
         if method == "autodiff":

@@ -58,13 +58,16 @@ or, for a payload of a fixed shape scaled by a mass input, tau = tau_arm_k + m Y
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import TrajectoryAffineSystem
 from pydrake.trajectories import PiecewisePolynomial
 
+from drake_tactile import _inertial_kernels as _kernels
 from drake_tactile.config import SceneConfig
-from drake_tactile.inertial import PayloadRegressor, pi_from_theta, pi_theta_jacobian, sphere_pi, theta_from_pi
+from drake_tactile.inertial import PayloadRegressor, pi_from_theta, sphere_pi, theta_from_pi
 
 DEFAULT_THETA_STD = np.array([1.0, 0.5, 0.5, 0.5, 0.005, 0.005, 0.005, 0.01, 0.01, 0.01])
 """Prior std of theta: alpha and d_i (dimensionless: a factor e^(2 std) on the mass, e^std
@@ -89,42 +92,14 @@ def ekf_update(theta, P, tau, Y, tau_arm, r, Omega, iterations: int = 1, lineari
     ``outlier_nis``: if given, a sample whose normalised innovation squared
     e^T S^-1 e (chi^2 with 3 degrees of freedom for a consistent filter) exceeds it is
     down-weighted: its R is scaled by NIS / outlier_nis (a Huber-like robust update,
-    against the unmodelled grip transients a rigid payload model cannot explain)."""
-    theta = np.asarray(theta, dtype=float)
-    r = np.asarray(r, dtype=float)
-    P_pred = P + (np.diag(Omega) if np.ndim(Omega) == 1 else Omega)
-    th = theta
-    n = int(iterations)
-    for i in range(n):
-        pi, Jp = pi_theta_jacobian(th)
-        H = Y @ Jp
-        innovation = tau - Y @ pi - tau_arm - H @ (theta - th)
-        PHt = P_pred @ H.T
-        S = H @ PHt
-        S[_DIAG3] += r
-        if i == 0 and outlier_nis is not None:
-            nis = float(innovation @ np.linalg.solve(S, innovation))
-            if nis > outlier_nis:
-                extra = r * (nis / outlier_nis - 1.0)
-                S[_DIAG3] += extra
-                r = r + extra
-        K = np.linalg.solve(S, PHt.T).T
-        th_new = theta + K @ innovation
-        if i + 1 < n:
-            step = th_new - th
-            err = Y @ (pi_from_theta(th_new) - pi - Jp @ step)
-            th = th_new
-            if np.all(np.abs(err) <= linearization_tol * np.sqrt(r)):
-                break
-        else:
-            th = th_new
-    A = _EYE10 - K @ H
-    P_new = A @ P_pred @ A.T + (K * r) @ K.T
-    return th, 0.5 * (P_new + P_new.T)
-
-
-_DIAG3 = np.diag_indices(3)
-_EYE10 = np.eye(10)
+    against the unmodelled grip transients a rigid payload model cannot explain).
+    Compiled: :func:`drake_tactile._inertial_kernels.ekf_update_into`."""
+    theta_out, P_out, pi_out = np.empty(10), np.empty((10, 10)), np.empty(10)
+    omega = np.diag(Omega) if np.ndim(Omega) == 1 else Omega
+    _kernels.ekf_update_into(*(np.ascontiguousarray(a, dtype=float) for a in (theta, P, tau, Y, tau_arm, r, omega)),
+                             int(iterations), float(linearization_tol),
+                             -1.0 if outlier_nis is None else float(outlier_nis), theta_out, P_out, pi_out)
+    return theta_out, P_out
 
 
 def default_prior(mass: float = 0.0175, radius: float = 0.03):
@@ -253,7 +228,7 @@ class InertialParameterEstimator(LeafSystem):
         P = context.get_discrete_state(self._P_index).get_value().reshape(10, 10)
         x = self.x_port.Eval(context)
         tau = self.tau_port.Eval(context)
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(tau))):
+        if not math.isfinite(x.sum() + tau.sum()):
             raise RuntimeError(f"InertialParameterEstimator at t={context.get_time()}: non-finite input x={x}, tau={tau}")
         Y, tau_arm = self.regressor.regressor(x)
         if self._pf_a is not None:
@@ -264,16 +239,16 @@ class InertialParameterEstimator(LeafSystem):
             if memory[36] + 1.0 < self._pf_warmup:
                 return  # the filter still remembers its first samples: no update yet
             Y, tau_arm, tau = f[:30].reshape(3, 10), f[30:33], f[33:36]
-        theta_new, P_new = ekf_update(theta, P, tau, Y, tau_arm, self._r, self._Omega, self._iterations,
-                                      self._lin_tol, self._outlier_nis)
-        if not (np.all(np.isfinite(theta_new)) and np.all(np.isfinite(P_new))):
+        theta_new, P_new, pi = np.empty(10), np.empty((10, 10)), np.empty(10)
+        _kernels.ekf_update_into(theta, P, tau, Y, tau_arm, self._r, self._Omega, self._iterations, self._lin_tol,
+                                 -1.0 if self._outlier_nis is None else self._outlier_nis, theta_new, P_new, pi)
+        if not math.isfinite(theta_new.sum() + P_new.sum()):
             raise RuntimeError(f"InertialParameterEstimator at t={context.get_time()}: update not finite "
                                f"(theta={theta}, x={x}, tau={tau})")
-        pi = pi_from_theta(theta_new)
         discrete_state.get_mutable_vector(self._theta_index).SetFromVector(theta_new)
         discrete_state.get_mutable_vector(self._P_index).SetFromVector(P_new.ravel())
         discrete_state.get_mutable_vector(self._pi_index).SetFromVector(pi)
-        discrete_state.get_mutable_vector(self._mass_index).SetFromVector(pi[:1])
+        discrete_state.get_mutable_vector(self._mass_index).SetAtIndex(0, pi[0])
         discrete_state.get_mutable_vector(self._mass_var_index).SetAtIndex(0, (2.0 * pi[0]) ** 2 * P_new[0, 0])
 
 
