@@ -93,7 +93,7 @@ from pydrake.multibody.tree import (
 )
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_tactile import _inertial_kernels as _kernels
+from drake_tactile import _grasp_kernels as _kernels
 from drake_tactile.config import SceneConfig
 from drake_tactile.scene import Scene, build_scene, place_object
 
@@ -216,7 +216,7 @@ def pi_theta_jacobian(theta) -> tuple[np.ndarray, np.ndarray]:
     """(pi, d pi / d theta (10 x 10)) at ``theta``, analytically: with dU_k = dU/dtheta_k,
     dJ_k = dU_k U^T + U dU_k^T, and pi linear in J. dU/dalpha = U; dU/dd_i has the single
     entry U[i, i] at (i, i); dU/ds_ij, dU/dt_i the single entry e^alpha at their place
-    (compiled: :func:`drake_tactile._inertial_kernels.pi_theta_jacobian_into`)."""
+    (compiled: :func:`drake_tactile._grasp_kernels.pi_theta_jacobian_into`)."""
     theta = _check_theta(theta)
     pi, jac = np.empty(10), np.empty((10, 10))
     _kernels.pi_theta_jacobian_into(theta, pi, jac)

@@ -55,10 +55,15 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 
+from drake_tactile import _grasp_kernels
 from drake_tactile.config import SceneConfig
 from drake_tactile.scene import build_scene, place_object
+
+
+_ZERO3 = np.zeros(3)
 
 
 class TactilePhysics:
@@ -90,19 +95,17 @@ class TactilePhysics:
         self._arm_v = np.array([j.velocity_start() for j in scene.arm_joints])
         self._arm_qv_v = plant.num_positions() + self._arm_v
         self._pad_bodies = [j.child_body() for j in scene.pad_joints]
-        self._pad_index = [int(b.index()) for b in self._pad_bodies]
         G = scene.grasp_frame
-        self._palm = G.body()
-        self._palm_index = int(self._palm.index())
-        X_PG = G.GetFixedPoseInBodyFrame()
-        self._p_PG = X_PG.translation().copy()
-        self._R_PG = X_PG.rotation().matrix().copy()
         self.pad_masses = np.array([b.default_mass() for b in self._pad_bodies]) if pad_mass_correction \
             else np.zeros(len(self._pad_bodies))
         for b in self._pad_bodies:
             if np.abs(b.CalcCenterOfMassInBodyFrame(self._ctx)).max() > 0:
                 raise ValueError(f"pad {b.name()}: its centre of mass is not its body origin")
-        self.N = np.asarray(scene.pad_axes_G, dtype=float)
+        self.N = np.ascontiguousarray(scene.pad_axes_G, dtype=float)
+        # The pads' centres of mass (their body origins) in G: fixed, the pads held at their
+        # preload positions relative to the palm.
+        self._r_pads_G = np.array([plant.CalcRelativeTransform(self._ctx, G, b.body_frame()).translation()
+                                   for b in self._pad_bodies])
         self.kappa = float(config.pad_stiffness)
         self.pad_rest = np.asarray(scene.pad_rest, dtype=float)
         self.gravity_W = plant.gravity_field().gravity_vector().copy()
@@ -110,37 +113,32 @@ class TactilePhysics:
         self.L = np.linalg.cholesky(self.force_cov)
         self.L_inv = np.linalg.inv(self.L)
 
-    def _set(self, x):
+    @staticmethod
+    def _check_x(x):
         x = np.asarray(x, dtype=float)
         if x.shape != (9,) or not np.all(np.isfinite(x)):
             raise ValueError(f"x must be 9 finite numbers (q, v, vdot), got {x!r}")
-        qv = self._qv0.copy()
-        qv[self._arm_q] = x[0:3]
-        qv[self._arm_qv_v] = x[3:6]
-        self.plant.SetPositionsAndVelocities(self._ctx, qv)
-        vdot = np.zeros(self._nv)
-        vdot[self._arm_v] = x[6:9]
-        return vdot
+        return x
 
     def kinematics(self, x):
         """(b_G = R_GW (a_G - g) (3), c (5) = (a_i - g) . n_i per pad, R_WG (3, 3)) at x:
         the accelerations of the grasp centre and of the pads' centres of mass moving
-        rigidly with the hand (pads at their preload positions). One
-        ``CalcSpatialAccelerationsFromVdot`` gives every body's; the grasp centre's is the
-        palm's shifted to G (a_G = a_P + al x r + w x (w x r))."""
-        vdot = self._set(x)
-        plant, ctx = self.plant, self._ctx
-        A_all = plant.CalcSpatialAccelerationsFromVdot(ctx, vdot)
-        X_WP = self._palm.EvalPoseInWorld(ctx)
-        R_WP = X_WP.rotation()
-        w_WP = self._palm.EvalSpatialVelocityInWorld(ctx).rotational()
-        a_G = A_all[self._palm_index].Shift(R_WP.multiply(self._p_PG), w_WP).translational()
-        R_WG = R_WP.matrix() @ self._R_PG
-        b_G = R_WG.T @ (a_G - self.gravity_W)
-        N_W = self.N @ R_WG.T  # rows n_i in W
-        a_pads = np.array([A_all[i].translational() for i in self._pad_index])
-        c = np.einsum("ij,ij->i", a_pads - self.gravity_W, N_W)
-        return b_G, c, R_WG
+        rigidly with the hand (pads at their preload positions). G's acceleration is Drake's
+        J_G vdot + bias; a pad's is G's shifted to its centre of mass, a_i = a_G + al x r_i +
+        w x (w x r_i) (compiled: :func:`drake_tactile._grasp_kernels.pad_accelerations_into`)."""
+        x = self._check_x(x)
+        qv = self._qv0.copy()
+        qv[self._arm_q] = x[0:3]
+        qv[self._arm_qv_v] = x[3:6]
+        plant, ctx, G, W = self.plant, self._ctx, self.scene.grasp_frame, self.plant.world_frame()
+        plant.SetPositionsAndVelocities(ctx, qv)
+        J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, G, _ZERO3, W, W)[:, self._arm_v]
+        bias = plant.CalcBiasSpatialAcceleration(ctx, JacobianWrtVariable.kV, G, _ZERO3, W, W)
+        R_WG = G.CalcPoseInWorld(ctx).rotation().matrix()
+        b, c = np.empty(3), np.empty(len(self.N))
+        _grasp_kernels.pad_accelerations_into(J, R_WG, bias.rotational(), bias.translational(), self.gravity_W, x,
+                                              self.N, self._r_pads_G, b, c)
+        return b, c, R_WG
 
     def pad_forces(self, s, c) -> np.ndarray:
         """f (5) [N] of eq. (1) from the readings ``s`` and the pads' (a_i - g) . n_i ``c``."""

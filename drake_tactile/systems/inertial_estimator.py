@@ -65,7 +65,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import TrajectoryAffineSystem
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_tactile import _inertial_kernels as _kernels
+from drake_tactile import _grasp_kernels as _kernels
 from drake_tactile.config import SceneConfig
 from drake_tactile.inertial import PayloadRegressor, pi_from_theta, sphere_pi, theta_from_pi
 
@@ -93,7 +93,7 @@ def ekf_update(theta, P, tau, Y, tau_arm, r, Omega, iterations: int = 1, lineari
     e^T S^-1 e (chi^2 with 3 degrees of freedom for a consistent filter) exceeds it is
     down-weighted: its R is scaled by NIS / outlier_nis (a Huber-like robust update,
     against the unmodelled grip transients a rigid payload model cannot explain).
-    Compiled: :func:`drake_tactile._inertial_kernels.ekf_update_into`."""
+    Compiled: :func:`drake_tactile._grasp_kernels.ekf_update_into`."""
     theta_out, P_out, pi_out = np.empty(10), np.empty((10, 10)), np.empty(10)
     omega = np.diag(Omega) if np.ndim(Omega) == 1 else Omega
     _kernels.ekf_update_into(*(np.ascontiguousarray(a, dtype=float) for a in (theta, P, tau, Y, tau_arm, r, omega)),

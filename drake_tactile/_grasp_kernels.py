@@ -1,8 +1,10 @@
-"""Compiled (numba) numerics of the inertial-parameter filter: the payload regressor from the
-grasp frame's kinematics, pi(theta) with its Jacobian, and one (iterated) EKF update.
+"""Compiled (numba) numerics of the model-based strategies: the grasp frame's motion from
+Drake's Jacobian and bias acceleration, the payload regressor, pi(theta) with its Jacobian
+and one (iterated) EKF update (inertial), the pads' accelerations (tactile_physics).
 
-Each writes into arrays the caller owns; :mod:`drake_tactile.inertial` and
-:mod:`drake_tactile.systems.inertial_estimator` document the maths and are the API. The
+Each writes into arrays the caller owns; :mod:`drake_tactile.inertial`,
+:mod:`drake_tactile.systems.inertial_estimator` and :mod:`drake_tactile.tactile_physics`
+document the maths and are the API. The
 kernels are plain loops over 3-, 4- and 10-vectors (no BLAS or LAPACK call: those cost more
 than the arithmetic at these sizes); the 3 x 3 innovation covariance is solved by Cholesky.
 """
@@ -101,6 +103,52 @@ def pi_theta_jacobian_into(theta, pi, Jp):
 
 
 @njit(cache=True)
+def _grasp_motion(J, R, bias_rot, bias_trans, gravity, x, w, al, a):
+    """G's angular velocity w, angular acceleration al and translational acceleration minus
+    gravity a, all expressed in G, from J (6 x 3, [angular; translational] of G in world
+    w.r.t. the arm's v), R = R_WG, G's bias acceleration and x = (q, v, vdot)."""
+    V = np.zeros(6)
+    Acc = np.zeros(6)
+    for i in range(6):
+        for j in range(3):
+            V[i] += J[i, j] * x[3 + j]
+            Acc[i] += J[i, j] * x[6 + j]
+    alW = np.empty(3)
+    aW = np.empty(3)
+    for i in range(3):
+        alW[i] = Acc[i] + bias_rot[i]
+        aW[i] = Acc[3 + i] + bias_trans[i] - gravity[i]
+    for i in range(3):
+        w[i] = 0.0
+        al[i] = 0.0
+        a[i] = 0.0
+        for k in range(3):
+            w[i] += R[k, i] * V[k]
+            al[i] += R[k, i] * alW[k]
+            a[i] += R[k, i] * aW[k]
+
+
+@njit(cache=True)
+def pad_accelerations_into(J, R, bias_rot, bias_trans, gravity, x, N, r_pads, b, c):
+    """b = a_G - g in G (3) and c_i = (a_i - g) . n_i (5) for pads moving rigidly with the
+    hand, their centres of mass at ``r_pads`` (5 x 3, in G) and their axes the rows of N
+    (5 x 3, in G): a_i = a_G + al x r_i + w x (w x r_i)."""
+    w = np.empty(3)
+    al = np.empty(3)
+    _grasp_motion(J, R, bias_rot, bias_trans, gravity, x, w, al, b)
+    for p in range(N.shape[0]):
+        r0, r1, r2 = r_pads[p, 0], r_pads[p, 1], r_pads[p, 2]
+        # w x r, then w x (w x r), al x r
+        u0 = w[1] * r2 - w[2] * r1
+        u1 = w[2] * r0 - w[0] * r2
+        u2 = w[0] * r1 - w[1] * r0
+        a0 = b[0] + al[1] * r2 - al[2] * r1 + w[1] * u2 - w[2] * u1
+        a1 = b[1] + al[2] * r0 - al[0] * r2 + w[2] * u0 - w[0] * u2
+        a2 = b[2] + al[0] * r1 - al[1] * r0 + w[0] * u1 - w[1] * u0
+        c[p] = a0 * N[p, 0] + a1 * N[p, 1] + a2 * N[p, 2]
+
+
+@njit(cache=True)
 def _inertia_action(u, L):
     """L (3 x 6) with I u = L (Ixx, Iyy, Izz, Ixy, Ixz, Iyz)."""
     L[0, 0] = L[1, 3] = L[2, 4] = u[0]
@@ -113,27 +161,13 @@ def grasp_regressor_into(J, R, bias_rot, bias_trans, gravity, x, Y):
     """Y (3 x 10) = J_G^T A(w, al, a) (``PayloadRegressor``'s newton_euler method) from Drake's
     J (6 x 3, [angular; translational] of G in world), R = R_WG, G's bias acceleration and
     x = (q, v, vdot)."""
-    V = np.zeros(6)
-    Acc = np.zeros(6)
-    for i in range(6):
-        for j in range(3):
-            V[i] += J[i, j] * x[3 + j]
-            Acc[i] += J[i, j] * x[6 + j]
-    wW = V[:3]
-    alW = np.empty(3)
-    aW = np.empty(3)
-    for i in range(3):
-        alW[i] = Acc[i] + bias_rot[i]
-        aW[i] = Acc[3 + i] + bias_trans[i] - gravity[i]
-    w = np.zeros(3)
-    al = np.zeros(3)
-    a = np.zeros(3)
+    w = np.empty(3)
+    al = np.empty(3)
+    a = np.empty(3)
+    _grasp_motion(J, R, bias_rot, bias_trans, gravity, x, w, al, a)
     JG = np.zeros((6, 3))  # J expressed in G
     for i in range(3):
         for k in range(3):
-            w[i] += R[k, i] * wW[k]
-            al[i] += R[k, i] * alW[k]
-            a[i] += R[k, i] * aW[k]
             for j in range(3):
                 JG[i, j] += R[k, i] * J[k, j]
                 JG[3 + i, j] += R[k, i] * J[3 + k, j]
