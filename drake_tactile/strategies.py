@@ -217,18 +217,18 @@ def _add_kalman_pathway(builder, station, ctx, obs_model: LinearInMassModel, obs
     return StrategyParts(tmap.GetOutputPort("tau"), estimate.get_output_port(0), reset)
 
 
-@strategy("dynamics", needs=("torque",), estimates_mass=True, label="dynamics", color="tab:blue", cost_hint=0.25)
+@strategy("dynamics", needs=("torque",), estimates_mass=True, label="dynamics", color="tab:blue", cost_hint=0.26)
 def add_dynamics(builder, station, ctx):
     return _add_kalman_pathway(builder, station, ctx, ctx.models.torque, station.GetOutputPort("arm.torque_measured"))
 
 
 @strategy("tactile", needs=("torque", "sensor"), estimates_mass=True, label="tactile", color="tab:green",
-          linestyle="--", cost_hint=0.28)
+          linestyle="--", cost_hint=0.29)
 def add_tactile(builder, station, ctx):
     return _add_kalman_pathway(builder, station, ctx, ctx.models.sensor, station.GetOutputPort("tactile.s"))
 
 
-@strategy("direct", needs=("direct",), label="direct", color="tab:purple", cost_hint=0.42)
+@strategy("direct", needs=("direct",), label="direct", color="tab:purple", cost_hint=0.45)
 def add_direct(builder, station, ctx):
     dmap = builder.AddNamedSystem("direct_map", DirectMap(ctx.models.direct, n_x=3 * station.n_joints,
                                                           n_s=len(station.scene.pad_joints)))
@@ -237,7 +237,7 @@ def add_direct(builder, station, ctx):
     return StrategyParts(dmap.tau_port)
 
 
-@strategy("oracle", label="oracle (exact ID)", color="tab:red", linestyle=":", cost_hint=0.2)
+@strategy("oracle", label="oracle (exact ID)", color="tab:red", linestyle=":", cost_hint=0.21)
 def add_oracle(builder, station, ctx):
     oracle = builder.AddNamedSystem("oracle", OracleFeedforward(ctx.config.scene))
     builder.Connect(ctx.desired, oracle.GetInputPort("x_desired"))
@@ -254,7 +254,7 @@ def _mass_estimate(builder, mass: OutputPort, variance: OutputPort) -> OutputPor
 
 
 @strategy("inertial", estimates_mass=True, label="inertial (EKF, 10 params)", color="tab:brown", linestyle="-",
-          cost_hint=0.66)
+          cost_hint=0.36)
 def add_inertial(builder, station, ctx):
     c, dt = ctx.config.control, ctx.config.scene.time_step
     mb, sensing = c.model_based, station.sensing
@@ -281,7 +281,7 @@ def add_inertial(builder, station, ctx):
 
 
 @strategy("tactile_physics", estimates_mass=True, label="tactile physics", color="tab:olive", linestyle="--",
-          cost_hint=0.37)
+          cost_hint=0.34)
 def add_tactile_physics(builder, station, ctx):
     c, dt = ctx.config.control, ctx.config.scene.time_step
     if not (station.sensing.tactile_noise_std > 0 or c.model_based.force_model_std > 0):
