@@ -22,6 +22,7 @@ environment and PYTHONPATH on every machine (the workers import drake_tactile):
 
     dask scheduler --port 8786                      # prints the scheduler's address
     dask worker tcp://HOST:8786 --nworkers 2 --nthreads 1   # on each machine
+    # (prefix LD_PRELOAD=$(python -m drake_tactile.allocator) for the faster malloc)
 
 and pass --scheduler tcp://HOST:8786. The client (this script) writes OUT; workers write
 only the data/model cache of their machine.
