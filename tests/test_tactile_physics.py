@@ -253,3 +253,38 @@ def test_prefilter_first_order_response():
     F = a * (a * F1 + (1 - a) * F2) + (1 - a) * F2
     m, _ = kalman_mass_update(0.02, 1e-3, tp.L_inv @ F, np.zeros(3), tp.L_inv @ b, np.ones(3), 0.0)
     assert est.mass_port.Eval(ctx)[0] == pytest.approx(m, rel=1e-12)
+
+
+def test_kinematics_equal_drakes_spatial_accelerations_of_every_body(physics):
+    # A second method for the compiled rigid shifts: Drake's CalcSpatialAccelerationsFromVdot
+    # of the private plant (pads held at their preload positions, zero pad and object
+    # motion), the pads' centres of mass at their body origins, G's acceleration the palm's
+    # shifted to G.
+    tp = physics
+    plant, ctx = tp.plant, tp.plant.CreateDefaultContext()
+    rng = np.random.default_rng(11)
+    q0 = plant.GetPositions(tp._ctx)
+    arm_q = [j.position_start() for j in tp.scene.arm_joints]
+    arm_v = [j.velocity_start() for j in tp.scene.arm_joints]
+    G = tp.scene.grasp_frame
+    for _ in range(5):
+        x = np.concatenate([np.array([0.2, 0.5, 1.3]) + rng.normal(size=3) * 0.4, rng.normal(size=3) * 2.0,
+                            rng.normal(size=3) * 5.0])
+        q, v, vdot = q0.copy(), np.zeros(plant.num_velocities()), np.zeros(plant.num_velocities())
+        q[arm_q], v[arm_v], vdot[arm_v] = x[:3], x[3:6], x[6:]
+        plant.SetPositions(ctx, q)
+        plant.SetVelocities(ctx, v)
+        A = plant.CalcSpatialAccelerationsFromVdot(ctx, vdot)
+        X_WP = G.body().EvalPoseInWorld(ctx)
+        w_WP = G.body().EvalSpatialVelocityInWorld(ctx).rotational()
+        p_PG_W = X_WP.rotation().multiply(G.GetFixedPoseInBodyFrame().translation())
+        a_G = A[int(G.body().index())].Shift(p_PG_W, w_WP).translational()
+        R_WG = X_WP.rotation().matrix() @ G.GetFixedPoseInBodyFrame().rotation().matrix()
+        g = tp.gravity_W
+        c_drake = np.array([(A[int(j.child_body().index())].translational() - g) @ (R_WG @ n)
+                            for j, n in zip(tp.scene.pad_joints, tp.N)])
+        b, c, R = tp.kinematics(x)
+        scale = np.abs(a_G - g).max()
+        np.testing.assert_allclose(R, R_WG, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(b, R_WG.T @ (a_G - g), rtol=0, atol=1e-13 * scale)
+        np.testing.assert_allclose(c, c_drake, rtol=0, atol=1e-13 * np.abs(c_drake).max())
