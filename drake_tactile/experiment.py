@@ -37,7 +37,8 @@ from drake_tactile.artifacts import ResultsFolder
 from drake_tactile.claims import write_claims
 from drake_tactile.config import ExperimentConfig, SceneConfig, config_hash, dump_config
 from drake_tactile.data import CollectionConfigs, collect, load_dataset
-from drake_tactile.learning import direct_model_path, evaluate_map, train_direct, train_linear_in_mass
+from drake_tactile.learning import (direct_model_path, evaluate_map, train_direct, train_direct_part,
+                                    train_linear_in_mass)
 from drake_tactile.metrics import TAIL, mass_var_floor, push_metrics, trial_metrics
 from drake_tactile.page import write_index
 from drake_tactile.progress import Progress, report, shared_progress
@@ -217,15 +218,17 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
                         | (set(config.learning.direct_masses) if "direct" in wanted else set()))
     if val_masses:
         collect(config.task, val_masses, config.validation_trajectories, cc, progress=progress)
-    # An untrained direct map trains in a second process (its data recorded first) while the
-    # linear-in-mass maps train here; it lands in the model cache, where train_direct below
-    # finds it (a failed helper only means train_direct trains it itself).
-    helper = None
+    # An untrained direct map is fitted in two processes (its data recorded first): a second
+    # interpreter fits all its outputs but the last while the linear-in-mass maps train here,
+    # then train_direct below fits the last and joins the helper's (LWPR.join_outputs; a
+    # failed helper only means train_direct fits its outputs itself).
+    helper, helper_columns = None, []
     if "direct" in wanted and wanted & {"torque", "sensor"} and config.learning.direct_dagger_rounds == 0 \
             and config.data.workers > 1 and not multiprocessing.current_process().daemon \
             and not direct_model_path(dataset(config.learning.direct_masses, "direct"),
                                       config.learning.direct).exists():
-        helper = _start_direct_training(config)
+        helper_columns = list(range(DIRECT_OUTPUTS - 1))
+        helper = _start_direct_training(config, helper_columns)
     for kind, target, noise_var in (("torque", "tau", noise_tau), ("sensor", "s", noise_s)):
         if kind in wanted:
             model, maps = train_linear_in_mass(kind, dataset([m1, m2], kind), target, getattr(config.learning, kind),
@@ -233,11 +236,13 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
             setattr(models, kind, model)
             for m, tm in zip((m1, m2), maps):
                 record(f"{kind}_m{m:g}", tm, [m], lambda d, i, target=target: (d.x(i), d.contexts[i][target]))
-    if helper is not None:
+    def wait_helper() -> bool:
         code = helper.wait()
         if code != 0:
-            print(f"  direct: the training process exited with code {code}; training here", file=sys.stderr,
-                  flush=True)
+            print(f"  direct: the training process exited with code {code}; fitting its outputs here",
+                  file=sys.stderr, flush=True)
+        return code == 0
+
     if "direct" in wanted:
         base = dataset(config.learning.direct_masses, "direct")
         rounds = config.learning.direct_dagger_rounds
@@ -247,7 +252,8 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
             last = dagger_rounds(config, base, rounds, progress=progress)
             tm = last.map
         else:
-            tm = train_direct(base, config.learning.direct, progress=progress)
+            tm = train_direct(base, config.learning.direct, progress=progress, helper_columns=helper_columns,
+                              wait_helper=wait_helper if helper is not None else None)
         models.direct = tm.model
         record("direct", tm, config.learning.direct_masses, lambda d, i: (d.xs(i), d.contexts[i]["tau"]))
         regression["direct"]["model_file"] = tm.path.name
@@ -259,29 +265,38 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
             regression["direct"]["dagger"] = {
                 "rounds": rounds, "recorded_samples": last.recorded_samples, "nmse_parts": last.nmse,
                 "recorded_files": [p.name for p in last.recorded]}
+    if helper is not None and helper.poll() is None:  # train_direct found the map cached after all
+        helper.kill()
+        helper.wait()
     return models, regression
 
 
-def _start_direct_training(config: ExperimentConfig) -> subprocess.Popen:
+DIRECT_OUTPUTS = 3
+"""The direct map's outputs: the three arm joints' torques."""
+
+
+def _start_direct_training(config: ExperimentConfig, columns) -> subprocess.Popen:
     """prepare_models' helper: a fresh interpreter (not a multiprocessing child, which would
-    re-run the caller's main module) that trains the direct map into the model cache; the
-    config goes in on its stdin as YAML."""
+    re-run the caller's main module) that fits the direct map's outputs ``columns``
+    (:func:`~drake_tactile.learning.train_direct_part`); the config goes in on its stdin as
+    YAML, the columns on its command line."""
     proc = subprocess.Popen([sys.executable, "-c", "import sys; from drake_tactile.experiment import "
-                             "_train_direct_main; _train_direct_main(sys.stdin.read())"],
-                            stdin=subprocess.PIPE, text=True)
+                             "_train_direct_main; _train_direct_main(sys.stdin.read(), sys.argv[1:])",
+                             *[str(c) for c in columns]], stdin=subprocess.PIPE, text=True)
     proc.stdin.write(dump_config(config))
     proc.stdin.close()
     return proc
 
 
-def _train_direct_main(config_yaml: str) -> None:
-    """The helper's body: the config (YAML) -> the direct map trained (or found) in the cache."""
+def _train_direct_main(config_yaml: str, columns) -> None:
+    """The helper's body: the config (YAML) -> the direct map's outputs ``columns`` fitted
+    into the model cache's part file."""
     from pydrake.common.yaml import yaml_load_typed
 
     config = yaml_load_typed(schema=ExperimentConfig, data=config_yaml)
     base = load_dataset(config.task, config.learning.direct_masses, config.training_trajectories,
                         collection_configs(config), copies=config.learning.excited_copies("direct"), progress=False)
-    train_direct(base, config.learning.direct, progress=False)
+    train_direct_part(base, config.learning.direct, [int(c) for c in columns])
 
 
 # ----------------------------------------------------------------------------- trials

@@ -183,9 +183,11 @@ def train_map(kind: str, X: np.ndarray, Y: np.ndarray, params: LwprParams, key: 
                       None if plain is None else np.asarray(plain, dtype=bool)[1::2])
 
 
-def _train_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain=None) -> TrainedMap:
+def _train_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain=None,
+               fit=None) -> TrainedMap:
     """``plain``: optional boolean mask of the held-out rows from the task's own trajectories
-    (their nMSE becomes ``nmse_plain``)."""
+    (their nMSE becomes ``nmse_plain``). ``fit(model, X, Y, on_epoch)``: how an uncached
+    model is fitted (default ``model.fit``)."""
     path = Path(model_dir) / f"{kind}_{key}.lwpr.npz"
     meta_path = path.with_suffix(".json")
     t0 = time.perf_counter()
@@ -213,7 +215,10 @@ def _train_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, p
         model = make_lwpr(params, X_train, Y_train)
         with Progress(model.n_epochs, f"train {kind} ({X_train.shape[0]} samples, {X_train.shape[1]} -> "
                       f"{Y_train.shape[1]})", "epoch", enabled=progress) as bar:
-            model.fit(X_train, Y_train, on_epoch=lambda k: bar.update(1))
+            if fit is None:
+                model.fit(X_train, Y_train, on_epoch=lambda k: bar.update(1))
+            else:
+                fit(model, X_train, Y_train, lambda k: bar.update(1))
         train_seconds = time.perf_counter() - t0
         err, err_plain = _held_out_nmse(Y_test, model.predict(X_test), plain)
         _save_model(path, meta_path, model, kind, params, train_seconds,
@@ -280,13 +285,68 @@ def direct_model_path(dataset: Dataset, params: LwprParams, model_dir: Path = DE
     return Path(model_dir) / f"direct_{_direct_key(dataset, params)}.lwpr.npz"
 
 
-def train_direct(dataset: Dataset, params: LwprParams, model_dir: Path = DEFAULT_MODEL_DIR, progress: bool = True):
-    """The direct map (x, s) -> tau on all contexts of ``dataset``, unlabelled. The paper's
-    split is applied per context (even samples of every context train)."""
+def _direct_xy(dataset: Dataset):
+    """(X_train, Y_train, X_test, Y_test, plain) of the direct map: the paper's split per
+    context (even samples of every context train)."""
     halves = [split_alternate({"X": dataset.xs(i), "Y": dataset.contexts[i]["tau"]}) for i in range(len(dataset.masses))]
     X_train, Y_train = (np.vstack([h[0][k] for h in halves]) for k in ("X", "Y"))
     X_test, Y_test = (np.vstack([h[1][k] for h in halves]) for k in ("X", "Y"))
-    key = _direct_key(dataset, params)
     plain = np.concatenate([np.asarray(dataset.plain[i], dtype=bool)[1::2] for i in range(len(dataset.masses))]) \
         if dataset.copies else None
-    return _train_map("direct", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain)
+    return X_train, Y_train, X_test, Y_test, plain
+
+
+def direct_part_path(dataset: Dataset, params: LwprParams, columns, model_dir: Path = DEFAULT_MODEL_DIR) -> Path:
+    """Where :func:`train_direct_part` leaves the direct map's outputs ``columns``."""
+    return Path(model_dir) / f"direct_{_direct_key(dataset, params)}.part{'-'.join(str(c) for c in columns)}.lwpr.npz"
+
+
+def train_direct_part(dataset: Dataset, params: LwprParams, columns, model_dir: Path = DEFAULT_MODEL_DIR) -> Path:
+    """Fits the direct map's outputs ``columns`` alone (``LWPR.output_model``) and saves them
+    to :func:`direct_part_path`, for a :func:`train_direct` in another process to join
+    (``helper_columns``). Returns the path."""
+    X_train, Y_train, _, _, _ = _direct_xy(dataset)
+    columns = [int(c) for c in columns]
+    part = make_lwpr(params, X_train, Y_train).output_model(columns).fit(X_train, Y_train[:, columns])
+    path = direct_part_path(dataset, params, columns, model_dir)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    part.save(path)
+    return path
+
+
+def train_direct(dataset: Dataset, params: LwprParams, model_dir: Path = DEFAULT_MODEL_DIR, progress: bool = True,
+                 helper_columns=(), wait_helper=None):
+    """The direct map (x, s) -> tau on all contexts of ``dataset``, unlabelled. The paper's
+    split is applied per context (even samples of every context train).
+
+    ``helper_columns``: outputs another process is fitting meanwhile (:func:`train_direct_part`);
+    if the map is not cached, this call fits the other outputs, then ``wait_helper()``
+    (True: the helper succeeded) and joins its part (``LWPR.join_outputs``: the same model
+    as fitting all outputs here, bit for bit); a failed helper's outputs are fitted here."""
+    X_train, Y_train, X_test, Y_test, plain = _direct_xy(dataset)
+    key = _direct_key(dataset, params)
+    helper_columns = [int(c) for c in helper_columns]
+    fit = None
+    if helper_columns:
+        def fit(model, X, Y, on_epoch):
+            mine = [c for c in range(Y.shape[1]) if c not in helper_columns]
+            here = model.output_model(mine).fit(X, Y[:, mine], on_epoch=on_epoch)
+            path = direct_part_path(dataset, params, helper_columns, model_dir)
+            other = None
+            if (wait_helper is None or wait_helper()) and path.is_file():
+                try:
+                    other = LWPR.load(path)
+                except ValueError as err:
+                    print(f"  direct: the helper's part {path} is unusable ({err}); fitting it here", file=sys.stderr,
+                          flush=True)
+            if other is None:
+                other = model.output_model(helper_columns).fit(X, Y[:, helper_columns])
+            try:
+                model.join_outputs([(mine, here), (helper_columns, other)])
+            except ValueError as err:
+                print(f"  direct: the helper's part does not fit this map ({err}); fitting it here", file=sys.stderr,
+                      flush=True)
+                other = model.output_model(helper_columns).fit(X, Y[:, helper_columns])
+                model.join_outputs([(mine, here), (helper_columns, other)])
+            path.unlink(missing_ok=True)
+    return _train_map("direct", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain, fit)

@@ -543,3 +543,28 @@ def test_rf_creation_is_the_greedy_w_gen_cover_in_normalised_space(w_gen):
     # small learning rate the cover is (nearly) unchanged
     m2 = LWPR(init_D=D, w_gen=w_gen, norm_in=norm_in, init_alpha=1e-3).partial_fit(X, y)
     assert abs(int(m2.n_receptive_fields_[0]) - len(C)) <= 1
+
+
+def test_outputs_fitted_apart_and_joined_equal_the_joint_fit():
+    # Three outputs of different difficulty (their RF counts and projections differ), so the
+    # parts grow their storage differently; the joined model must be the joint fit's bytes.
+    rng = np.random.default_rng(21)
+    X = rng.uniform(-1, 1, size=(1500, 4))
+    Y = np.column_stack([np.sin(3 * X[:, 0]) + X[:, 1], X[:, 2] * X[:, 3], np.cos(2 * X[:, 1] + X[:, 3])])
+    Y += 0.01 * rng.normal(size=Y.shape)
+    full = LWPR(init_D=np.full(4, 8.0), norm_in=np.full(4, 2.0), norm_out=np.array([2.0, 1.0, 1.5]),
+                n_epochs=2, random_state=3)
+    joint = LWPR(**full.get_params()).fit(X, Y)
+    parts = [([0, 2], full.output_model([0, 2]).fit(X, Y[:, [0, 2]])), ([1], full.output_model([1]).fit(X, Y[:, [1]]))]
+    assert [m.n_outputs_ for _, m in parts] == [2, 1]
+    assert list(parts[0][1].get_params()["norm_out"]) == [2.0, 1.5]
+    joined = LWPR(**full.get_params()).join_outputs(parts)
+    assert joined.to_bytes() == joint.to_bytes()
+    Xt = rng.uniform(-1, 1, size=(200, 4))
+    assert np.array_equal(joined.predict(Xt), joint.predict(Xt))
+    # A bad split or parts of another model are refused.
+    with pytest.raises(ValueError, match="exactly one part"):
+        LWPR(**full.get_params()).join_outputs(parts[:1])
+    other = LWPR(**dict(full.get_params(), w_gen=0.2)).output_model([1]).fit(X, Y[:, [1]])
+    with pytest.raises(ValueError, match="parameters"):
+        LWPR(**full.get_params()).join_outputs([parts[0], ([1], other)])

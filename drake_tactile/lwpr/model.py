@@ -433,6 +433,73 @@ class LWPR:
         self._finish()
         return self
 
+    def output_model(self, columns):
+        """An unfitted copy of this model for the outputs ``columns`` (indices into Y's
+        columns) alone: the same parameters, ``norm_out`` restricted to them. Fitted on
+        the same X and ``Y[:, columns]``, its receptive fields are this model's for those
+        outputs: every output trains on its own, in the same sample order
+        (``random_state`` seeds the order; with None the orders differ). See
+        :meth:`join_outputs`."""
+        columns = [int(c) for c in np.atleast_1d(columns)]
+        params = self.get_params()
+        norm_out = params["norm_out"]
+        if norm_out is not None and np.ndim(norm_out) == 1:
+            norm_out = np.asarray(norm_out, dtype=float)
+            if any(not 0 <= c < norm_out.shape[0] for c in columns):
+                raise ValueError(f"columns {columns} out of range for {norm_out.shape[0]} outputs")
+            params["norm_out"] = norm_out[columns]
+        return type(self)(**params)
+
+    def join_outputs(self, parts):
+        """Make this (unfitted) model the fit of its outputs from ``parts``, a list of
+        (columns, model) with each model :meth:`output_model` ``(columns)`` fitted on this
+        model's X and those columns of Y; every output in exactly one part. The result
+        predicts what ``fit`` on the whole Y would, bit for bit, when ``random_state`` is
+        set (tests). Returns self."""
+        parts = [([int(c) for c in np.atleast_1d(cols)], m) for cols, m in parts]
+        columns = sorted(c for cols, _ in parts for c in cols)
+        M = len(columns)
+        if columns != list(range(M)):
+            raise ValueError(f"every output must be in exactly one part, got columns {columns}")
+        first = parts[0][1]
+        for cols, m in parts:
+            if not m._is_fitted():
+                raise ValueError("join_outputs needs fitted parts")
+            if m.n_outputs_ != len(cols):
+                raise ValueError(f"a part for columns {cols} has {m.n_outputs_} outputs")
+            same = (m.n_features_in_ == first.n_features_in_ and m.n_data_ == first.n_data_
+                    and m._diag == first._diag and np.array_equal(m.mean_x_, first.mean_x_)
+                    and np.array_equal(m.var_x_, first.var_x_) and np.array_equal(m._norm_in, first._norm_in))
+            mine = self.output_model(cols).get_params()
+            theirs = m.get_params()
+            if not same or any(not np.array_equal(np.asarray(mine[k], dtype=object),
+                                                  np.asarray(theirs[k], dtype=object)) for k in mine):
+                raise ValueError("the parts were not fitted with this model's parameters on the same inputs")
+        N = first.n_features_in_
+        cfg = self._config(N, M)
+        self._reset(N, M, False, cfg)
+        cap = max(m._V.shape[1] for _, m in parts)
+        rcap = max(m._PR.shape[2] for _, m in parts)
+        while self._V.shape[1] < cap:
+            self._grow()
+        while self._PR.shape[2] < rcap:
+            self._grow_r()
+        for cols, m in parts:
+            k, r = m._V.shape[1], m._PR.shape[2]
+            for i, c in enumerate(cols):
+                self._V[c, :k] = m._V[i]
+                self._PR[c, :k, :r] = m._PR[i]
+                self._A[c, ..., :k] = m._A[i]
+                self._Q[c, :k, :r] = m._Q[i]
+                self._G[c, :k] = m._G[i]
+                self._S[c, :k] = m._S[i]
+                self._I[c, :k] = m._I[i]
+                self._nrf[c] = m._nrf[i]
+                self._norm_out[c] = m._norm_out[i]
+        self.mean_x_, self.var_x_, self.n_data_ = first.mean_x_.copy(), first.var_x_.copy(), first.n_data_
+        self._finish()
+        return self
+
     def partial_fit(self, X, Y):
         """Learn the samples of (X, Y) one by one, in order (incremental)."""
         X, Y, y1d = self._check_Xy(X, Y)
