@@ -3,6 +3,7 @@
 
     python benchmarks/step_cost.py [--task ball] [--steps 2000] [--repeats 5]
     python benchmarks/step_cost.py --strategies dynamics,tactile --set control.estimator=linearized
+    DRAKE_TACTILE_ALLOCATOR=tcmalloc python benchmarks/step_cost.py --plant-only
 
 Every diagram advances in 1 ms chunks with the mass schedule applied between chunks, as a
 test trial does (drake_tactile.simulation.run_trial). Baselines: the bare plant (arm torque
@@ -81,13 +82,18 @@ def main() -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="config override, e.g. control.estimator=linearized (repeatable)")
     p.add_argument("--strategies", help="comma-separated subset (default: all of the task's)")
+    p.add_argument("--plant-only", action="store_true",
+                   help="only the bare plant and the station (no maps needed), e.g. to compare allocators "
+                        "or to profile the plant: perf record python benchmarks/step_cost.py --plant-only")
     args = p.parse_args()
     cfg = ExperimentConfig(task=args.task)
     apply_cli_overrides(cfg, args.set)
     if args.strategies:
         cfg.strategies = [x.strip() for x in args.strategies.split(",") if x.strip()]
     cfg = resolve(cfg)
-    models, _ = prepare_models(cfg, progress=False)
+    if args.plant_only:
+        cfg.strategies = []
+    models = prepare_models(cfg, progress=False)[0] if cfg.strategies else None
     jt = joint_trajectory(cfg.task, cfg.test_trajectories[-1], cfg.trajectory)
     n = min(args.steps, jt.n_steps)
     masses = mass_schedule(cfg, jt.n_steps)

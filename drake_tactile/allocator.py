@@ -1,11 +1,11 @@
 """A faster C allocator for the processes that simulate: the CLI re-executes itself with
 ``LD_PRELOAD``.
 
-glibc's ``malloc``/``free`` (with ``malloc_consolidate``) are ~28 % of the bare plant's
-time here (``perf record`` of a plant-only loop: Drake's discrete step allocates and frees
-its scratch every step, numpy its temporaries). With mimalloc or tcmalloc preloaded, every
-step of every diagram is ~30 % cheaper and the results are bit for bit the same (README,
-"Speed"). A library cannot be swapped in after the process has started (memory already
+glibc's ``malloc``/``free`` (with ``malloc_consolidate``) are ~21 % of a plant-and-station
+benchmark here (``perf record python benchmarks/step_cost.py --plant-only``: Drake's
+discrete step allocates and frees its scratch every step, numpy its temporaries). With
+mimalloc, tcmalloc or jemalloc preloaded a plant step is ~25-30 % cheaper and the results
+are bit for bit the same (README, "Speed"). A library cannot be swapped in after the process has started (memory already
 handed out by one allocator must be freed by it), so :func:`preload_fast_allocator`, the
 first statement of a simulating CLI, re-executes the interpreter with the library in
 ``LD_PRELOAD`` before anything heavy is imported; child processes (the trial and data
@@ -34,8 +34,8 @@ CANDIDATES = (
     ("tcmalloc", "libtcmalloc_minimal.so.4"),
     ("jemalloc", "libjemalloc.so.2"),
 )
-"""(name, soname) in order of preference: mimalloc and tcmalloc were the fastest here
-(bare plant 60 and 61 us a step against glibc's 88; jemalloc 67)."""
+"""(name, soname) in order of preference; here the bare plant took 87, 83 and 84 us a step
+on them against glibc's 116 (``step_cost.py --plant-only``, one run each)."""
 _MARK = "DRAKE_TACTILE_ALLOCATOR_PRELOADED"
 _LIB_DIRS = ("/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib64", "/usr/lib",
              "/usr/local/lib", "/lib/x86_64-linux-gnu", "/lib/aarch64-linux-gnu")
