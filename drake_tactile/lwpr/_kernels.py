@@ -924,18 +924,17 @@ def _candidate_q_packed(P, A, m, nk, xn, qcut, qbuf, cbuf):
     return nc
 
 
-@njit(cache=True)
-def _predict_point_packed(P, A, nrf, m, xn, qcut, cutoff, kern, tmp, qbuf, cbuf):
-    """``_predict_point`` (diagonal metric, with confidence) reading the pack: the same
-    operations in the same order on the same numbers, so the same result bit for bit, from
-    one contiguous row per candidate RF instead of five arrays."""
+@njit(cache=True, inline="always")
+def _packed_sum(P, m, xn, qcut, cutoff, kern, tmp, qbuf, cbuf, nc):
+    """The prediction and confidence of output m from its candidates cbuf[:nc] (ascending,
+    their q in qbuf): ``_predict_point``'s sums (diagonal metric, with confidence) on the
+    pack, the same operations in the same order on the same numbers."""
     N = xn.shape[0]
     b = 2 * N
     sum_w = 0.0
     sum_wy = 0.0
     sum_wyy = 0.0
     sum_conf = 0.0
-    nc = _candidate_q_packed(P, A, m, nrf[m], xn, qcut, qbuf, cbuf)
     for jc in range(nc):
         k = cbuf[jc]
         q = qbuf[k]
@@ -976,6 +975,120 @@ def _predict_point_packed(P, A, nrf, m, xn, qcut, cutoff, kern, tmp, qbuf, cbuf)
         yv = 0.0
         conf = 1e20
     return yv, conf
+
+
+
+
+@njit(cache=True)
+def _predict_point_packed(P, A, nrf, m, xn, qcut, cutoff, kern, tmp, qbuf, cbuf):
+    """``_predict_point`` (diagonal metric, with confidence) reading the pack: the same
+    result bit for bit, from one contiguous row per candidate RF instead of five arrays."""
+    nc = _candidate_q_packed(P, A, m, nrf[m], xn, qcut, qbuf, cbuf)
+    return _packed_sum(P, m, xn, qcut, cutoff, kern, tmp, qbuf, cbuf, nc)
+
+
+@njit(cache=True)
+def near_bounds(A, nrf, out):
+    """out[m, k] = sqrt(max_i D_ii) of RF k of output m: ||z - z'||_D <= out ||z - z'||_2."""
+    for m in range(nrf.shape[0]):
+        for k in range(nrf[m]):
+            dmax = 0.0
+            for i in range(A.shape[2]):
+                dmax = max(dmax, A[m, ADD, i, k])
+            out[m, k] = math.sqrt(dmax)
+
+
+@njit(cache=True)
+def _candidate_q_near(P, A, m, nk, xn, qcut, qbuf, cbuf, sdmax, radius, cand, ncand, refresh):
+    """``_candidate_q_packed``'s result (the same candidates, ascending, the same q bit for
+    bit) from the RFs in cand[m, :ncand[m]], which holds every RF that can pass the qcut
+    test anywhere within ``radius`` (Euclidean, normalised units) of the point it was built
+    at. With ``refresh`` it is rebuilt at xn first: by the triangle inequality of the
+    metric's norm, sqrt(q_k(z)) >= sqrt(q_k(xn)) - sdmax[m, k] |z - xn|, so an RF whose
+    q at xn exceeds (sqrt(qcut) + sdmax radius)^2 (with a relative margin of 1e-9 for
+    rounding) has q > qcut within the radius. The q sums run as in ``_candidate_q_packed``
+    (first dimension, then 1..N-1, the partial sums never decreasing), so the candidates'
+    q are the same numbers."""
+    N = xn.shape[0]
+    nc = 0
+    if refresh:
+        root = math.sqrt(qcut)
+        _first_dimension_q(A, m, nk, xn[0], qbuf)
+        n_near = 0
+        for k in range(nk):
+            edge = (root + sdmax[m, k] * radius) * (1.0 + 1e-9)
+            bound = edge * edge
+            q = qbuf[k]
+            if not q <= bound:
+                continue
+            keep = True
+            for i in range(1, N):
+                d = xn[i] - P[m, k, PK_SCAN + 2 * i]
+                q += d * d * P[m, k, PK_SCAN + 2 * i + 1]
+                if not q <= bound:
+                    keep = False
+                    break
+            if keep:
+                cand[m, n_near] = k
+                n_near += 1
+                if q <= qcut:
+                    qbuf[k] = q
+                    cbuf[nc] = k
+                    nc += 1
+        ncand[m] = n_near
+        return nc
+    for j in range(ncand[m]):
+        k = cand[m, j]
+        d = xn[0] - A[m, AC, 0, k]
+        q = 0.0
+        q += d * d * A[m, ADD, 0, k]
+        if not q <= qcut:
+            continue
+        keep = True
+        for i in range(1, N):
+            d = xn[i] - P[m, k, PK_SCAN + 2 * i]
+            q += d * d * P[m, k, PK_SCAN + 2 * i + 1]
+            if not q <= qcut:
+                keep = False
+                break
+        if keep:
+            qbuf[k] = q
+            cbuf[nc] = k
+            nc += 1
+    return nc
+
+
+@njit(cache=True)
+def predict_one_near_into(P, A, nrf, norm_in, norm_out, qcut, cutoff, kern, x, y, cf, xn, tmp, qbuf, cbuf,
+                          sdmax, radius, anchor, cand, ncand):
+    """``predict_one_packed_into`` for a sequence of nearby queries (a control loop's): the
+    same numbers bit for bit, each output's activation scan over only the RFs that can be
+    active within ``radius`` (normalised units) of ``anchor[:N]``, the query at which that
+    set was last built (``_candidate_q_near``; rebuilt when the query is farther, or when
+    anchor[N] is not 1: set it to 0 to start afresh). ``sdmax``: ``near_bounds`` of the
+    model; cand (M, capacity) int64 and ncand (M,) int64 hold the sets. Returns False,
+    leaving y and cf unspecified, if x holds NaN or infinity."""
+    N = x.shape[0]
+    M = nrf.shape[0]
+    for i in range(N):
+        if not math.isfinite(x[i]):
+            return False
+        xn[i] = x[i] / norm_in[i]
+    dist2 = 0.0
+    for i in range(N):
+        d = xn[i] - anchor[i]
+        dist2 += d * d
+    refresh = not (anchor[N] == 1.0 and dist2 <= radius * radius)
+    if refresh:
+        for i in range(N):
+            anchor[i] = xn[i]
+        anchor[N] = 1.0
+    for m in range(M):
+        nc = _candidate_q_near(P, A, m, nrf[m], xn, qcut, qbuf, cbuf, sdmax, radius, cand, ncand, refresh)
+        yv, cv = _packed_sum(P, m, xn, qcut, cutoff, kern, tmp, qbuf, cbuf, nc)
+        y[m] = yv * norm_out[m]
+        cf[m] = cv * norm_out[m]
+    return True
 
 
 @njit(cache=True)

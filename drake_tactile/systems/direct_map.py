@@ -13,24 +13,36 @@ control loop only ``tau`` is read, and a cache entry would cost a second Python 
 and an AbstractValue copy every step). Evaluating both outputs at the same (x, s) still
 runs one prediction: the last input z = [x, s] and its prediction are kept, and reused when
 the new z is the same bytes (the regressor is a pure function of z). With the project's
-LWPR the prediction is one compiled call into preallocated arrays
-(``predict_one_packed_into`` on the model's prediction pack, the numbers of
-``predict_one`` bit for bit).
+LWPR the prediction is one compiled call into preallocated arrays on the model's
+prediction pack, the numbers of ``predict_one`` bit for bit: ``predict_one_near_into``,
+which scans only the receptive fields that can be active within ``near_radius`` of where
+it last looked (the control loop's queries move ~0.005 a step in normalised units; the
+set is rebuilt when the query leaves that ball). The set is a memo kept on the system,
+like the last prediction: it never changes a value, only which RFs are tested (the
+bound is exact, see ``lwpr._kernels._candidate_q_near``), so any context gets the same
+numbers. ``near_radius`` = 0 scans every RF each call (``predict_one_packed_into``).
+Measured along a ball test trial's 5000 queries (3 outputs, ~4,300 RFs each, hot): 68 us a
+prediction scanning all RFs, 24 / 22 / 25 / 35 us with radius 0.02 / 0.05 / 0.1 / 0.2 (the
+default 0.05 the fastest; the predictions identical at every radius).
 """
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drake_tactile.lwpr import LWPR
-from drake_tactile.lwpr._kernels import predict_one_packed_into
+from drake_tactile.lwpr._kernels import near_bounds, predict_one_near_into, predict_one_packed_into
 
 
 class DirectMap(LeafSystem):
     """``regressor`` maps the concatenated [x, s] to tau; it must offer
     ``predict_one(z) -> (y, conf)`` (the project's LWPR) or ``predict(Z, return_conf=True)``."""
 
-    def __init__(self, regressor, n_x: int = 9, n_s: int = 5):
+    def __init__(self, regressor, n_x: int = 9, n_s: int = 5, near_radius: float = 0.05):
         super().__init__()
+        if not (np.isfinite(near_radius) and near_radius >= 0):
+            raise ValueError(f"near_radius must be finite and >= 0, got {near_radius}")
+        self._near_radius = float(near_radius)
+        self._near = None  # (pack, sdmax, anchor, cand, ncand) of predict_one_near_into
         self._reg = regressor
         self._n_x, self._n_s = int(n_x), int(n_s)
         self._predict_one = getattr(regressor, "predict_one", None)
@@ -73,14 +85,30 @@ class DirectMap(LeafSystem):
             if qbuf.shape[0] < pargs[0].shape[1]:
                 cap = pargs[0].shape[1]
                 self._work = xn, tmp, qbuf, cbuf = (xn, tmp, np.zeros(cap), np.zeros(cap, dtype=np.int64))
-            if z.shape[0] == pargs[3].shape[0] and self._y.shape[0] == pargs[2].shape[0] \
-                    and predict_one_packed_into(*pargs, z, self._y, self._c, xn, tmp, qbuf, cbuf):
-                self._last_z = key
-                return self._y, self._c
+            if z.shape[0] == pargs[3].shape[0] and self._y.shape[0] == pargs[2].shape[0]:
+                if self._near_radius > 0:
+                    near = self._near_arrays(pargs)
+                    ok = predict_one_near_into(*pargs, z, self._y, self._c, xn, tmp, qbuf, cbuf, near[1],
+                                               self._near_radius, near[2], near[3], near[4])
+                else:
+                    ok = predict_one_packed_into(*pargs, z, self._y, self._c, xn, tmp, qbuf, cbuf)
+                if ok:
+                    self._last_z = key
+                    return self._y, self._c
         y, c = self._predict(z)   # the general path (and its errors, e.g. a non-finite z)
         self._y[:], self._c[:] = y, c
         self._last_z = key
         return self._y, self._c
+
+    def _near_arrays(self, pargs):
+        """The near-set memo for the model's current pack (rebuilt, empty, after training)."""
+        P, A, nrf = pargs[0], pargs[1], pargs[2]
+        if self._near is None or self._near[0] is not P:
+            sdmax = np.zeros(P.shape[:2])
+            near_bounds(A, nrf, sdmax)
+            self._near = (P, sdmax, np.zeros(A.shape[2] + 1), np.zeros(P.shape[:2], dtype=np.int64),
+                          np.zeros(P.shape[0], dtype=np.int64))
+        return self._near
 
     def _calc_tau(self, context, output):
         output.SetFromVector(self._prediction(context)[0])
