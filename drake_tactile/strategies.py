@@ -228,7 +228,7 @@ def add_tactile(builder, station, ctx):
     return _add_kalman_pathway(builder, station, ctx, ctx.models.sensor, station.GetOutputPort("tactile.s"))
 
 
-@strategy("direct", needs=("direct",), label="direct", color="tab:purple", cost_hint=0.45)
+@strategy("direct", needs=("direct",), label="direct", color="tab:purple", cost_hint=0.25)
 def add_direct(builder, station, ctx):
     dmap = builder.AddNamedSystem("direct_map", DirectMap(ctx.models.direct, n_x=3 * station.n_joints,
                                                           n_s=len(station.scene.pad_joints)))
