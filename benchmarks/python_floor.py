@@ -17,6 +17,11 @@ Runs are interleaved and the minimum over repeats is reported (the machine is sh
 line is one JSON object.
 """
 
+from drake_tactile.allocator import preload_fast_allocator
+
+if __name__ == "__main__":
+    preload_fast_allocator()  # re-executes on a faster malloc if one is installed, before the heavy imports
+
 import argparse
 import json
 import time
