@@ -229,13 +229,7 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
                                       config.learning.direct).exists():
         helper_columns = list(range(DIRECT_OUTPUTS - 1))
         helper = _start_direct_training(config, helper_columns)
-    for kind, target, noise_var in (("torque", "tau", noise_tau), ("sensor", "s", noise_s)):
-        if kind in wanted:
-            model, maps = train_linear_in_mass(kind, dataset([m1, m2], kind), target, getattr(config.learning, kind),
-                                               m1, m2, noise_var, progress=progress)
-            setattr(models, kind, model)
-            for m, tm in zip((m1, m2), maps):
-                record(f"{kind}_m{m:g}", tm, [m], lambda d, i, target=target: (d.x(i), d.contexts[i][target]))
+
     def wait_helper() -> bool:
         code = helper.wait()
         if code != 0:
@@ -243,31 +237,44 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
                   file=sys.stderr, flush=True)
         return code == 0
 
-    if "direct" in wanted:
-        base = dataset(config.learning.direct_masses, "direct")
-        rounds = config.learning.direct_dagger_rounds
-        if rounds > 0:
-            from drake_tactile.dagger import dagger_rounds
+    try:
+        for kind, target, noise_var in (("torque", "tau", noise_tau), ("sensor", "s", noise_s)):
+            if kind in wanted:
+                model, maps = train_linear_in_mass(kind, dataset([m1, m2], kind), target,
+                                                   getattr(config.learning, kind), m1, m2, noise_var,
+                                                   progress=progress)
+                setattr(models, kind, model)
+                for m, tm in zip((m1, m2), maps):
+                    record(f"{kind}_m{m:g}", tm, [m],
+                           lambda d, i, target=target: (d.x(i), d.contexts[i][target]))
+        if "direct" in wanted:
+            base = dataset(config.learning.direct_masses, "direct")
+            rounds = config.learning.direct_dagger_rounds
+            if rounds > 0:
+                from drake_tactile.dagger import dagger_rounds
 
-            last = dagger_rounds(config, base, rounds, progress=progress)
-            tm = last.map
-        else:
-            tm = train_direct(base, config.learning.direct, progress=progress, helper_columns=helper_columns,
-                              wait_helper=wait_helper if helper is not None else None)
-        models.direct = tm.model
-        record("direct", tm, config.learning.direct_masses, lambda d, i: (d.xs(i), d.contexts[i]["tau"]))
-        regression["direct"]["model_file"] = tm.path.name
-        lengths = [len(c["t"]) for c in base.contexts]
-        regression["direct"]["samples"] = last.samples if rounds > 0 else sum(lengths)
-        regression["direct"]["training_samples"] = last.training_samples if rounds > 0 else \
-            sum((n + 1) // 2 for n in lengths)
-        if rounds > 0:
-            regression["direct"]["dagger"] = {
-                "rounds": rounds, "recorded_samples": last.recorded_samples, "nmse_parts": last.nmse,
-                "recorded_files": [p.name for p in last.recorded]}
-    if helper is not None and helper.poll() is None:  # train_direct found the map cached after all
-        helper.kill()
-        helper.wait()
+                last = dagger_rounds(config, base, rounds, progress=progress)
+                tm = last.map
+            else:
+                tm = train_direct(base, config.learning.direct, progress=progress, helper_columns=helper_columns,
+                                  wait_helper=wait_helper if helper is not None else None)
+            models.direct = tm.model
+            record("direct", tm, config.learning.direct_masses, lambda d, i: (d.xs(i), d.contexts[i]["tau"]))
+            regression["direct"]["model_file"] = tm.path.name
+            lengths = [len(c["t"]) for c in base.contexts]
+            regression["direct"]["samples"] = last.samples if rounds > 0 else sum(lengths)
+            regression["direct"]["training_samples"] = last.training_samples if rounds > 0 else \
+                sum((n + 1) // 2 for n in lengths)
+            if rounds > 0:
+                regression["direct"]["dagger"] = {
+                    "rounds": rounds, "recorded_samples": last.recorded_samples, "nmse_parts": last.nmse,
+                    "recorded_files": [p.name for p in last.recorded]}
+    finally:
+        # Not needed any more (the map was found cached after all) or a failure here: the
+        # helper must not outlive this call.
+        if helper is not None and helper.poll() is None:
+            helper.kill()
+            helper.wait()
     return models, regression
 
 

@@ -1,6 +1,10 @@
 """learning.py: nMSE, per-input LWPR widths, and the on-disk model cache."""
 
+import subprocess
+import sys
+
 import numpy as np
+import pytest
 
 from drake_tactile.config import LwprParams
 from drake_tactile.learning import make_lwpr, nmse, train_map
@@ -81,3 +85,54 @@ def test_cached_model_reuses_its_recorded_held_out_nmse(tmp_path, monkeypatch):
     assert train_map("toy", X, Y, params, "k2", model_dir=tmp_path, progress=False).nmse_test == by_hand
     assert train_map("toy", X, Y, params, "k2", model_dir=tmp_path, progress=False).nmse_test == by_hand
     assert len(calls) == 1
+
+
+def _quick_config(init_D):
+    from drake_tactile.config import ExperimentConfig
+    from drake_tactile.experiment import resolve
+
+    cfg = ExperimentConfig(task="ball", strategies=["dynamics", "direct"], test_steps=400)
+    cfg.data.max_steps = 800
+    for params in (cfg.learning.torque, cfg.learning.sensor, cfg.learning.direct):
+        params.n_epochs = 1
+    cfg.learning.direct.init_D = init_D  # a key of its own: trained here, not found cached
+    return resolve(cfg)
+
+
+@pytest.mark.parametrize("helper_fails", [False, True])
+def test_direct_map_fitted_with_a_helper_is_the_single_process_fit(tmp_path, monkeypatch, capsys, helper_fails):
+    # prepare_models fits the direct map's outputs 0-1 in a second interpreter and output 2
+    # here; a helper that dies leaves its outputs to this process. Either way the map must be
+    # the file a single process fits.
+    import drake_tactile.experiment as experiment
+    from drake_tactile.data import load_dataset
+    from drake_tactile.learning import direct_model_path, train_direct
+
+    cfg = _quick_config(41.5 if helper_fails else 41.25)
+    base = load_dataset(cfg.task, cfg.learning.direct_masses, cfg.training_trajectories,
+                        experiment.collection_configs(cfg), copies=cfg.learning.excited_copies("direct"), progress=False)
+    path = direct_model_path(base, cfg.learning.direct)
+    for p in (path, path.with_suffix(".json")):
+        p.unlink(missing_ok=True)
+    started = []
+    real_start = experiment._start_direct_training
+
+    def start(config, columns):
+        started.append(list(columns))
+        if helper_fails:
+            return subprocess.Popen([sys.executable, "-c", "raise SystemExit(3)"])
+        return real_start(config, columns)
+
+    monkeypatch.setattr(experiment, "_start_direct_training", start)
+    try:
+        models, _ = experiment.prepare_models(cfg, progress=False)
+        assert started == [[0, 1]]
+        # the helper's part was joined, or (it died) its outputs were fitted here, said so
+        assert ("exited with code 3; fitting its outputs here" in capsys.readouterr().err) == helper_fails
+        single = train_direct(base, cfg.learning.direct, model_dir=tmp_path, progress=False)
+        assert path.read_bytes() == single.path.read_bytes()
+        assert models.direct.to_bytes() == single.model.to_bytes()
+        assert not list(path.parent.glob(path.name.replace(".lwpr.npz", ".part*")))
+    finally:
+        for p in (path, path.with_suffix(".json")):
+            p.unlink(missing_ok=True)
