@@ -897,6 +897,18 @@ def pack_prediction(V, PR, A, Q, S, I, nrf, P):
                 o += 2 * N + 2
 
 
+@njit(cache=True, inline="always")
+def _q_rest(P, m, k, xn, q, limit):
+    """q plus RF k's terms of dimensions 1..N-1 from its pack row, in that order, stopping as
+    soon as the partial sum exceeds ``limit``: (q, True) if it never did."""
+    for i in range(1, xn.shape[0]):
+        d = xn[i] - P[m, k, PK_SCAN + 2 * i]
+        q += d * d * P[m, k, PK_SCAN + 2 * i + 1]
+        if not q <= limit:
+            return q, False
+    return q, True
+
+
 @njit(cache=True)
 def _candidate_q_packed(P, A, m, nk, xn, qcut, qbuf, cbuf):
     """``_candidate_q`` with the same result (the same candidates, ascending, the same q bit
@@ -910,13 +922,7 @@ def _candidate_q_packed(P, A, m, nk, xn, qcut, qbuf, cbuf):
         q = qbuf[k]
         if not q <= qcut:
             continue
-        keep = True
-        for i in range(1, N):
-            d = xn[i] - P[m, k, PK_SCAN + 2 * i]
-            q += d * d * P[m, k, PK_SCAN + 2 * i + 1]
-            if not q <= qcut:
-                keep = False
-                break
+        q, keep = _q_rest(P, m, k, xn, q, qcut)
         if keep:
             qbuf[k] = q
             cbuf[nc] = k
@@ -1021,13 +1027,7 @@ def _candidate_q_near(P, A, m, nk, xn, qcut, qbuf, cbuf, sdmax, radius, cand, nc
             q = qbuf[k]
             if not q <= bound:
                 continue
-            keep = True
-            for i in range(1, N):
-                d = xn[i] - P[m, k, PK_SCAN + 2 * i]
-                q += d * d * P[m, k, PK_SCAN + 2 * i + 1]
-                if not q <= bound:
-                    keep = False
-                    break
+            q, keep = _q_rest(P, m, k, xn, q, bound)
             if keep:
                 cand[m, n_near] = k
                 n_near += 1
@@ -1044,13 +1044,7 @@ def _candidate_q_near(P, A, m, nk, xn, qcut, qbuf, cbuf, sdmax, radius, cand, nc
         q += d * d * A[m, ADD, 0, k]
         if not q <= qcut:
             continue
-        keep = True
-        for i in range(1, N):
-            d = xn[i] - P[m, k, PK_SCAN + 2 * i]
-            q += d * d * P[m, k, PK_SCAN + 2 * i + 1]
-            if not q <= qcut:
-                keep = False
-                break
+        q, keep = _q_rest(P, m, k, xn, q, qcut)
         if keep:
             qbuf[k] = q
             cbuf[nc] = k
