@@ -558,6 +558,16 @@ def train_output(V, PR, A, Q, G, S, I, nrf, m, Xn, yn, start, prm, flg, initV, i
     return n
 
 
+@njit(cache=True, inline="always")
+def _normalised_into(x, norm_in, xn):
+    """xn = x / norm_in elementwise; False (xn unspecified) if x holds NaN or infinity."""
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            return False
+        xn[i] = x[i] / norm_in[i]
+    return True
+
+
 @njit(cache=True)
 def _first_dimension_q(A, m, nk, x, qbuf):
     """qbuf[k] = the first dimension's term of q, (x - c_0)^2 D_00, for the RFs k < nk of
@@ -701,10 +711,8 @@ def predict_one(V, PR, A, Q, G, S, I, nrf, norm_in, norm_out, qcut, cutoff, diag
     tmp = np.empty(N)
     qbuf = np.empty(V.shape[1])
     cbuf = np.empty(V.shape[1], dtype=np.int64)
-    for i in range(N):
-        if not math.isfinite(x[i]):
-            raise ValueError("Input x contains NaN or infinity.")
-        xn[i] = x[i] / norm_in[i]
+    if not _normalised_into(x, norm_in, xn):
+        raise ValueError("Input x contains NaN or infinity.")
     y = np.empty(M)
     cf = np.empty(M)
     for m in range(M):
@@ -832,12 +840,9 @@ def predict_one_into(V, PR, A, Q, G, S, I, nrf, norm_in, norm_out, qcut, cutoff,
     and confidence in output units; xn, tmp (N,), qbuf (float64) and cbuf (int64, both >=
     the RF capacity) are work space. The same operations as ``predict_one`` (bit-identical results), no allocation.
     Returns False, leaving y and cf unspecified, if x holds NaN or infinity."""
-    N = x.shape[0]
     M = nrf.shape[0]
-    for i in range(N):
-        if not math.isfinite(x[i]):
-            return False
-        xn[i] = x[i] / norm_in[i]
+    if not _normalised_into(x, norm_in, xn):
+        return False
     for m in range(M):
         yv, cv = _predict_point(V, PR, A, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern,
                                 True, tmp, qbuf, cbuf)
@@ -1064,10 +1069,8 @@ def predict_one_near_into(P, A, nrf, norm_in, norm_out, qcut, cutoff, kern, x, y
     leaving y and cf unspecified, if x holds NaN or infinity."""
     N = x.shape[0]
     M = nrf.shape[0]
-    for i in range(N):
-        if not math.isfinite(x[i]):
-            return False
-        xn[i] = x[i] / norm_in[i]
+    if not _normalised_into(x, norm_in, xn):
+        return False
     dist2 = 0.0
     for i in range(N):
         d = xn[i] - anchor[i]
@@ -1092,12 +1095,9 @@ def predict_one_packed_into(P, A, nrf, norm_in, norm_out, qcut, cutoff, kern, x,
     (``LWPR._packed_args()``: P, A, nrf, norm_in, norm_out, qcut, cutoff, kern): the same
     numbers bit for bit, no allocation. Returns False, leaving y and cf unspecified, if x
     holds NaN or infinity."""
-    N = x.shape[0]
     M = nrf.shape[0]
-    for i in range(N):
-        if not math.isfinite(x[i]):
-            return False
-        xn[i] = x[i] / norm_in[i]
+    if not _normalised_into(x, norm_in, xn):
+        return False
     for m in range(M):
         yv, cv = _predict_point_packed(P, A, nrf, m, xn, qcut, cutoff, kern, tmp, qbuf, cbuf)
         y[m] = yv * norm_out[m]
