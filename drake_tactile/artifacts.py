@@ -10,6 +10,13 @@
   size and sha256) last. An exception inside the ``with`` block (or a kill) leaves the
   previous folder untouched; the temporary folder is removed on an exception, and a
   leftover of a killed process is removed by the next ``ResultsFolder`` on that target.
+  It replaces only a folder of its own (:func:`check_results_target`): an empty one or one
+  holding this tool's ``manifest.json``; any other folder, the current directory, the home
+  folder, the repository and a folder holding a ``.git`` are refused before anything is
+  written.
+
+Files and folders get the modes of the user's umask (as ``open`` would give them), so a
+shared cache or results folder is readable by the group the umask lets read it.
 
 The swap uses Linux's ``renameat2(RENAME_EXCHANGE)`` when available (one atomic step:
 readers see the old folder or the new one, never none). Elsewhere it is two renames (old
@@ -33,9 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_tactile.cli import InputError
+
 __all__ = [
     "MANIFEST",
     "ResultsFolder",
+    "UnsafeTarget",
+    "check_results_target",
     "atomic_write",
     "atomic_write_bytes",
     "atomic_write_text",
@@ -110,6 +121,9 @@ def strict_json_dumps(obj, **kwargs) -> str:
 
 # --------------------------------------------------------------------------- files
 
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+
 
 def _fsync_dir(path: Path) -> None:
     try:
@@ -129,9 +143,13 @@ def atomic_write(path, write) -> Path:
     file in the same directory, then fsync and ``os.replace``); creates the parent
     directories. A failure leaves ``path`` as it was. Returns the path."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as err:  # name the file being written, not mkstemp's temporary name
+        raise type(err)(err.errno, f"cannot write: {err.strerror}", str(path)) from None
+    try:
+        os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp's 0600 would hide a shared cache from the group
         with os.fdopen(fd, "wb") as f:
             write(f)
             f.flush()
@@ -168,8 +186,6 @@ def file_sha256(path) -> str:
 
 _RENAME_EXCHANGE = 2
 _AT_FDCWD = -100
-_UMASK = os.umask(0o022)
-os.umask(_UMASK)
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -238,6 +254,56 @@ def verify_manifest(folder) -> list[str]:
     return problems
 
 
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+class UnsafeTarget(InputError):
+    """An output folder that :class:`ResultsFolder` will not replace (exit 2 in the tools)."""
+
+
+def _is_results_folder(folder: Path) -> bool:
+    try:
+        manifest = json.loads((folder / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(manifest, dict) and manifest.get("format") == MANIFEST_FORMAT
+
+
+def check_results_target(target) -> Path:
+    """``target`` as an absolute path if a run may be written there (replacing what is there),
+    else :class:`UnsafeTarget` saying why. Allowed: a path that does not exist yet, an empty
+    folder, or a results folder of this tool (its ``manifest.json``). Refused: a file, any
+    other folder, and always the current directory, the home folder, the repository and
+    their ancestors, and a folder that holds a ``.git`` (a repository's work tree)."""
+    path = Path(target).expanduser().absolute()
+    if path.name in ("", ".", ".."):
+        path = path.resolve()
+    real = path.resolve()
+    protected = {"the repository": REPO_ROOT, "the home folder": Path.home().resolve(),
+                 "the current directory": Path.cwd().resolve()}
+    for what, p in protected.items():
+        if real == p:
+            raise UnsafeTarget(f"--out {target}: refusing to replace {what} ({p}); name a new or empty folder, "
+                               "e.g. results/<name>")
+        if real in p.parents:
+            raise UnsafeTarget(f"--out {target}: refusing to replace {real}, which holds {what} ({p})")
+    if not path.exists() and not path.is_symlink():
+        return path
+    if not path.is_dir():
+        raise UnsafeTarget(f"--out {target}: {path} exists and is not a folder")
+    if (path / ".git").exists():
+        raise UnsafeTarget(f"--out {target}: refusing to replace {path}: it holds a .git (a repository)")
+    try:
+        empty = next(path.iterdir(), None) is None
+    except OSError as err:
+        raise UnsafeTarget(f"--out {target}: cannot list {path}: {err.strerror or err}") from None
+    if not empty and not _is_results_folder(path):
+        raise UnsafeTarget(f"--out {target}: refusing to replace {path}: it is not empty and holds no "
+                           f"{MANIFEST} of a previous run (only a results folder of this tool or an empty "
+                           "folder is replaced)")
+    return path
+
+
 class ResultsFolder:
     """A run's output folder, written in a temporary sibling and moved into place at the end.
 
@@ -249,7 +315,8 @@ class ResultsFolder:
             out.write_json("metrics.json", metrics)      # strict JSON
 
     Inside the block, ``out.path`` is the temporary folder ``<parent>/.<name>.tmp-<pid>-*``;
-    the target is untouched. On a normal exit ``manifest.json`` (format, ``config_hash``,
+    the target is untouched. Only a folder :func:`check_results_target` allows is replaced.
+    On a normal exit ``manifest.json`` (format, ``config_hash``,
     ``extra``, and every file's relative path, size in bytes and sha256) is written last,
     then the temporary folder replaces the target (an existing target is swapped out and
     deleted only after the new folder is in place). On an exception the temporary folder is
@@ -257,9 +324,7 @@ class ResultsFolder:
     """
 
     def __init__(self, target, *, config_hash: str | None = None, extra: dict | None = None):
-        self.target = Path(target).absolute()
-        if self.target.name in ("", ".", ".."):
-            raise ValueError(f"results folder must name a folder, got {target!r}")
+        self.target = check_results_target(target)
         self.config_hash = config_hash
         self.extra = dict(extra or {})
         self.path: Path | None = None
@@ -312,9 +377,8 @@ class ResultsFolder:
                 shutil.rmtree(p, ignore_errors=True)
 
     def __enter__(self) -> "ResultsFolder":
+        self.target = check_results_target(self.target)  # again: the folder may have changed since
         self.target.parent.mkdir(parents=True, exist_ok=True)
-        if self.target.exists() and not self.target.is_dir():
-            raise ValueError(f"{self.target} exists and is not a folder")
         self._cleanup_stale()
         self._tmp = Path(tempfile.mkdtemp(dir=self.target.parent, prefix=f".{self.target.name}.tmp-{os.getpid()}-"))
         self.path = self._tmp

@@ -9,16 +9,154 @@ points; ``config_hash`` keys on-disk caches by the config that made them.
 import copyreg
 import dataclasses
 import hashlib
-import sys
+import math
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TypeVar
+from typing import ClassVar, TypeVar
 
 import yaml
+from drake_tactile.cli import InputError
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
 TASKS = ("ball", "dumbbell")
+
+
+class ConfigError(InputError):
+    """A config value that is not allowed; the message names its dotted key (exit 2 in the
+    tools)."""
+
+
+@dataclass(frozen=True)
+class Rule:
+    """What a config field may hold, beyond its type (checked by :func:`check_config`).
+
+    Numbers (and each item of a list of numbers) must be finite and within ``low``/``high``
+    (``open`` makes both bounds strict); ``sentinel`` is one extra value that means "the
+    default for the task or model" (documented with the field); ``choices`` the allowed
+    strings (or items); ``length`` / ``min_length`` a list's size."""
+
+    low: float | None = None
+    high: float | None = None
+    open: bool = False
+    sentinel: float | None = None
+    choices: tuple | None = None
+    length: int | None = None
+    min_length: int = 0
+
+    def describe(self) -> str:
+        parts = []
+        if self.choices is not None:
+            parts.append("one of " + ", ".join(map(str, self.choices)))
+        if self.low is not None and self.high is not None:
+            parts.append(f"in {'(' if self.open else '['}{self.low:g}, {self.high:g}{')' if self.open else ']'}")
+        elif self.low is not None:
+            parts.append(f"{'>' if self.open else '>='} {self.low:g}")
+        elif self.high is not None:
+            parts.append(f"{'<' if self.open else '<='} {self.high:g}")
+        text = " and ".join(parts) or "finite"
+        if self.sentinel is not None:
+            text += f" (or {self.sentinel:g} for the default)"
+        return text
+
+    def admits(self, v) -> bool:
+        if self.choices is not None and v not in self.choices:
+            return False
+        if isinstance(v, str):
+            return True
+        if self.sentinel is not None and v == self.sentinel:
+            return True
+        if not math.isfinite(v):
+            return False
+        if self.low is not None and (v <= self.low if self.open else v < self.low):
+            return False
+        if self.high is not None and (v >= self.high if self.open else v > self.high):
+            return False
+        return True
+
+
+POSITIVE = Rule(low=0.0, open=True)
+NONNEGATIVE = Rule(low=0.0)
+FRACTION = Rule(low=0.0, high=1.0)
+FINITE = Rule()
+
+
+def _type_name(t) -> str:
+    return getattr(t, "__name__", str(t))
+
+
+def _check_scalar(key: str, t, value, rule: Rule | None):
+    """The value of a scalar field (bool, int, float or str) checked, an int given for a float
+    made a float; else :class:`ConfigError` naming ``key``."""
+    if t is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key}: expected true or false, got {value!r}")
+    elif t is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key}: expected an integer, got {value!r}")
+    elif t is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{key}: expected a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value) and not (rule is not None and rule.sentinel is not None
+                                             and value == rule.sentinel):
+            raise ConfigError(f"{key}: must be finite, got {value!r}")
+    elif t is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key}: expected a string, got {value!r}")
+    if rule is not None and not rule.admits(value):
+        raise ConfigError(f"{key}: must be {rule.describe()}, got {value!r}")
+    return value
+
+
+def check_config(config, prefix: str = "") -> None:
+    """Checks every field of a config dataclass and its nested configs, in place: types (list
+    items included; an int given for a float becomes a float), finiteness and the class's
+    ``RULES`` (:class:`Rule`). The first violation is a :class:`ConfigError` naming its
+    dotted key. ``MultibodyPlantConfig`` is checked by building a plant with it (Drake's own
+    validation)."""
+    if isinstance(config, MultibodyPlantConfig):
+        _check_plant_config(config, prefix)
+        return
+    hints = typing.get_type_hints(type(config))
+    rules = getattr(type(config), "RULES", {})
+    for f in dataclasses.fields(config):
+        key = f"{prefix}{f.name}"
+        t, value, rule = hints[f.name], getattr(config, f.name), rules.get(f.name)
+        if typing.get_origin(t) is list:
+            (item_t,) = typing.get_args(t)
+            if not isinstance(value, list):
+                raise ConfigError(f"{key}: expected a list of {_type_name(item_t)}, got {value!r}")
+            if rule is not None and rule.length is not None and len(value) != rule.length:
+                raise ConfigError(f"{key}: expected {rule.length} items, got {len(value)}: {value!r}")
+            if rule is not None and len(value) < rule.min_length:
+                raise ConfigError(f"{key}: expected at least {rule.min_length} item(s), got {value!r}")
+            item_rule = None if rule is None else dataclasses.replace(rule, length=None, min_length=0)
+            setattr(config, f.name, [_check_scalar(f"{key}[{i}]", item_t, v, item_rule) for i, v in enumerate(value)])
+        elif dataclasses.is_dataclass(t) or t is MultibodyPlantConfig:
+            if not isinstance(value, t):
+                raise ConfigError(f"{key}: expected a {t.__name__} mapping, got {value!r}")
+            check_config(value, prefix=f"{key}.")
+        else:
+            setattr(config, f.name, _check_scalar(key, t, value, rule))
+    check = getattr(config, "check", None)
+    if check is not None:
+        check(prefix)
+
+
+def _check_plant_config(config: MultibodyPlantConfig, prefix: str) -> None:
+    from pydrake.multibody.plant import AddMultibodyPlant
+    from pydrake.systems.framework import DiagramBuilder
+
+    step = config.time_step
+    if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
+        raise ConfigError(f"{prefix}time_step: must be > 0 (a discrete plant), got {step!r}")
+    try:
+        AddMultibodyPlant(config, DiagramBuilder())
+    except (RuntimeError, ValueError, TypeError, SystemExit) as err:  # pydrake raises SystemExit for some checks
+        text = " ".join(line.strip() for line in str(err).splitlines() if line.strip())
+        raise ConfigError(f"{prefix.rstrip('.')}: {text}") from None
 
 
 @dataclass
@@ -28,6 +166,11 @@ class SceneConfig:
     Units are SI (m, s, N); masses are in the paper's units (the arm weighs 0.205, the
     largest ball 0.03, see models/sdf/lwr3.sdf).
     """
+    RULES: ClassVar[dict] = {
+        "task": Rule(choices=TASKS), "pad_stiffness": POSITIVE, "pad_damping": NONNEGATIVE,
+        "finger_preload": POSITIVE, "initial_mass": NONNEGATIVE, "mass_floor": POSITIVE, "settle_time": POSITIVE}
+    """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+
 
     task: str = "ball"
     """``ball`` (a sphere) or ``dumbbell`` (a ball held, a second ball on a hinge)."""
@@ -110,46 +253,90 @@ def _field_names(obj) -> set:
     return {f.name for f in getattr(type(obj), "__fields__", ())}
 
 
+_TRAJECTORY_KEYS = ("test_trajectories", "training_trajectories", "validation_trajectories")
+_TRAJECTORY_HINT = ("trajectories are numbers: ball, the eight's size scale (the paper's small / medium / big = "
+                    "0.9 / 0.95 / 1); dumbbell, the line's height z [m] (low / middle / high = 0.45 / 0.55 / 0.65)")
+
+
+def _coerce(key: str, t, value):
+    """``value`` (parsed from YAML) as type ``t``: YAML 1.1 leaves ``1e-1``, ``nan`` and
+    ``inf`` as strings, which become floats where a float is expected (the range check at
+    ``check_config`` then rejects what is not finite); an int given for a float becomes a
+    float; a list's items are converted alike. Anything else of the wrong type is a
+    :class:`ConfigError` naming ``key``."""
+    if typing.get_origin(t) is list:
+        (item_t,) = typing.get_args(t)
+        if not isinstance(value, list):
+            raise ConfigError(f"{key}: expected a list of {_type_name(item_t)} such as [1, 2], got {value!r}")
+        return [_coerce(f"{key}[{i}]", item_t, v) for i, v in enumerate(value)]
+    if t is float:
+        if isinstance(value, str):
+            try:
+                return float(value)
+            except ValueError:
+                hint = f"; {_TRAJECTORY_HINT}" if key.split("[")[0].split(".")[-1] in _TRAJECTORY_KEYS else ""
+                raise ConfigError(f"{key}: expected a number, got {value!r}{hint}") from None
+        if isinstance(value, int) and not isinstance(value, bool):
+            return float(value)
+        if not isinstance(value, float):
+            raise ConfigError(f"{key}: expected a number, got {value!r}")
+        return value
+    if t is int and isinstance(value, float) and value.is_integer():
+        raise ConfigError(f"{key}: expected an integer, got {value!r} (write {int(value)})")
+    if t in (bool, int, str) and (not isinstance(value, t) or (t is int and isinstance(value, bool))):
+        kind = {bool: "true or false", int: "an integer", str: "a string"}[t]
+        raise ConfigError(f"{key}: expected {kind}, got {value!r}")
+    if dataclasses.is_dataclass(t) or t is MultibodyPlantConfig:
+        raise ConfigError(f"{key}: is a group of settings; set its fields, e.g. {key}.<field>=value")
+    return value
+
+
+def field_type(obj, name: str):
+    """The declared type of field ``name`` of a config dataclass (or of a pydrake struct such
+    as ``MultibodyPlantConfig``, the type of its current value)."""
+    if dataclasses.is_dataclass(obj):
+        return typing.get_type_hints(type(obj))[name]
+    return type(getattr(obj, name))
+
+
 def apply_override(config, assignment: str) -> None:
     """``"a.b.c=value"``: sets a (nested) dataclass field of ``config`` in place; the value
-    is parsed as YAML and must have the field's type (an int for a float is accepted).
-    An unknown key or a wrong type is a ``ValueError`` naming it."""
+    is parsed as YAML and converted to the field's type (:func:`_coerce`: list items
+    included). An unknown key or a wrong type is a :class:`ConfigError` naming it; ranges
+    are checked with the rest of the config (:func:`check_config`, at ``resolve``)."""
 
     if "=" not in assignment:
-        raise ValueError(f"expected key=value, got {assignment!r}")
+        raise ConfigError(f"expected key=value, got {assignment!r}")
     key, text = assignment.split("=", 1)
-    value = yaml.safe_load(text)
+    key = key.strip()
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{key}: value {text!r} is not valid YAML ({' '.join(str(err).split())})") from None
     obj = config
-    parts = key.strip().split(".")
+    parts = key.split(".")
     for name in parts[:-1]:
         if name not in _field_names(obj):
-            raise ValueError(f"unknown config key {key!r} (no field {name!r})")
+            raise ConfigError(f"unknown config key {key!r} (no field {name!r})")
         obj = getattr(obj, name)
     leaf = parts[-1]
     if leaf not in _field_names(obj):
-        raise ValueError(f"unknown config key {key!r} (no field {leaf!r})")
-    old = getattr(obj, leaf)
-    if isinstance(old, float) and isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)
-    if isinstance(old, float) and isinstance(value, str):  # YAML 1.1 reads "1e-12" as a string
-        try:
-            value = float(value)
-        except ValueError:
-            pass
-    if old is not None and not isinstance(value, type(old)) and not (isinstance(old, list) and isinstance(value, list)):
-        raise ValueError(f"{key}: expected {type(old).__name__}, got {value!r}")
-    setattr(obj, leaf, value)
+        raise ConfigError(f"unknown config key {key!r} (no field {leaf!r})")
+    t = field_type(obj, leaf)
+    try:
+        setattr(obj, leaf, _coerce(key, t, value))
+    except TypeError as err:  # a pydrake struct refusing the value
+        raise ConfigError(f"{key}: {err}") from None
 
 
 def apply_cli_overrides(config, assignments) -> None:
     """For command-line tools' ``--set key=value`` options: :func:`apply_override` for each;
-    a bad one exits the program with its message (SystemExit)."""
+    a bad one is an :class:`~drake_tactile.cli.InputError` naming it (exit 2)."""
     for assignment in assignments:
         try:
             apply_override(config, assignment)
         except ValueError as err:
-            print(f"error: --set: {err}", file=sys.stderr)
-            raise SystemExit(2) from None
+            raise InputError(f"--set {assignment}: {err}") from None
 
 
 def add_config_arguments(parser) -> None:
@@ -163,14 +350,13 @@ def add_config_arguments(parser) -> None:
 def config_from_args(args, task: str | None = None):
     """The ``ExperimentConfig`` of :func:`add_config_arguments`' options: the file (or the
     defaults), ``task`` if given, then the ``--set`` overrides. A missing or invalid file or
-    a bad override exits with a one-line message on stderr and exit code 2."""
+    a bad override is an :class:`~drake_tactile.cli.InputError` (one line, exit 2)."""
     config = ExperimentConfig()
     if getattr(args, "config", None):
         try:
             config = load_config(args.config, ExperimentConfig)
         except (FileNotFoundError, ValueError) as err:
-            print(f"error: --config: {err}", file=sys.stderr)
-            raise SystemExit(2) from None
+            raise InputError(f"--config: {err}") from None
     if task is not None:
         config.task = task
     apply_cli_overrides(config, getattr(args, "set", []) or [])
@@ -199,6 +385,9 @@ class EightConfig:
     The big eight (s = 1) is 2W wide and 2H tall; the motion starts and ends at the lowest
     point (u = -pi/2), so the peak of the speed profile falls on the top lobe's tip, the
     sharpest turn (largest hand acceleration)."""
+    RULES: ClassVar[dict] = {"center": Rule(length=3), "half_width": POSITIVE, "half_height": POSITIVE}
+    """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+
 
     center: list[float] = field(default_factory=lambda: [0.55, 0.0, 0.55])
     """Centre (crossing point) of the eight in world coordinates [m]."""
@@ -217,6 +406,9 @@ class LineConfig:
     Along x at y = 0.2 the line lies within 15-30 deg of the arm's vertical plane, so the
     hand's acceleration swings the dumbbell about its hinge (the grasp frame's +y, parallel
     to the pitch axes)."""
+    RULES: ClassVar[dict] = {"amplitude": POSITIVE, "periods": POSITIVE}
+    """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+
 
     x_center: float = 0.55
     """Centre of the swing along world x [m]."""
@@ -236,6 +428,14 @@ class TrajectoryConfig:
     (0.9, 0.95, 1.0 in the paper; any scale the workspace allows works), for the dumbbell
     task the height z of the line [m]. Names 'small'/'medium'/'big' and 'low'/'middle'/'high'
     are the paper's three."""
+    RULES: ClassVar[dict] = {
+        "time_step": POSITIVE, "motion_steps": Rule(low=2, high=10**6), "ball_hold_steps": Rule(low=0, high=10**6),
+        "dumbbell_hold_steps": Rule(low=0, high=10**6), "ball_sizes": Rule(low=0.0, open=True, min_length=1),
+        "dumbbell_heights": Rule(min_length=1), "ik_tolerance": POSITIVE, "ik_damping": NONNEGATIVE,
+        "ik_max_iterations": Rule(low=1), "elbow_guess": Rule(length=3), "reach_margin": NONNEGATIVE,
+        "min_elbow_angle": NONNEGATIVE}
+    """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+
 
     time_step: float = 1e-3
     """Control step [s] of the planned joint trajectory; must equal ``scene.plant.time_step``
@@ -282,6 +482,9 @@ class PidConfig:
     dumbbell: period-2 torque oscillation of +-20 N m); ki = 50 N m/(rad s). Measured hand
     tracking (grasp-frame origin) on the full paths: RMSE 0.02-0.1 mm, max < 0.3 mm at
     m = 0.005 ... 0.06 (bound tested: RMSE < 1 mm, max < 2 mm; tests/test_pid.py)."""
+    RULES: ClassVar[dict] = {"kp": Rule(low=0.0, length=3), "ki": Rule(low=0.0, length=3), "kd": Rule(low=0.0, length=3)}
+    """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+
 
     kp: list[float] = field(default_factory=lambda: [2000.0, 2000.0, 2000.0])
     """Proportional gains [N m/rad]."""
@@ -305,6 +508,10 @@ class ExcitationConfig:
     mass matrix) and the torque-based mass estimate destabilises the composite loop.
     The high frequencies keep the copies within ~2 mrad of the path in q while their
     accelerations vary by several rad/s^2."""
+    RULES: ClassVar[dict] = {"acc": NONNEGATIVE, "freqs_hz": Rule(low=0.0, open=True, min_length=1), "joint_spread": NONNEGATIVE,
+                              "ramp_s": POSITIVE, "seed": NONNEGATIVE}
+    """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+
 
     acc: float = 2.0
     """Acceleration amplitude of each sine [rad/s^2]."""
@@ -321,6 +528,9 @@ class ExcitationConfig:
 @dataclass
 class DataConfig:
     """Training-data collection under PID control (data.py, paper 6.5)."""
+    RULES: ClassVar[dict] = {"max_steps": NONNEGATIVE, "workers": Rule(low=1, high=256)}
+    """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+
 
     max_steps: int = 0
     """If > 0, simulate only the first max_steps steps of each trajectory (short test runs
@@ -346,6 +556,14 @@ class SensingConfig:
     slow random-walk drift). An explicitly set field wins in either model. The README's
     "Sensing" section gives each realistic default's source.
     """
+    RULES: ClassVar[dict] = {
+        "model": Rule(choices=("ideal", "realistic")),
+        **{name: Rule(low=0.0, sentinel=-1.0) for name in (
+            "encoder_resolution_rad", "encoder_noise_std_rad", "velocity_cutoff_hz", "acceleration_cutoff_hz",
+            "torque_noise_std", "torque_bias_std", "tactile_noise_std", "tactile_drift_std")},
+        "joint_noise_scale": NONNEGATIVE, "tactile_noise_scale": NONNEGATIVE}
+    """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+
 
     model: str = "ideal"
     """``ideal`` or ``realistic``."""
@@ -380,7 +598,12 @@ class SensingConfig:
 class DisturbanceConfig:
     """An external force pushing the held object (station input ``object.external_force``,
     a world-frame force at the held body's centre): ``force_N`` from ``start_s`` for
-    ``duration_s`` seconds of a test trial, zero otherwise (and by default)."""
+    ``duration_s`` seconds of a test trial, zero otherwise (and by default). Each component
+    within +-1000 N (the grip holds 6-12 N, README "Tools": a larger figure is a typo)."""
+    RULES: ClassVar[dict] = {"force_N": Rule(low=-1e3, high=1e3, length=3), "start_s": NONNEGATIVE,
+                              "duration_s": NONNEGATIVE}
+    """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+
 
     force_N: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     start_s: float = 0.0
@@ -402,6 +625,9 @@ __all__ += ["SensingConfig", "DisturbanceConfig"]
 class KalmanConfig:
     """Kalman mass-estimator knobs (eqs. 10-11): initial mean m0, initial variance Q0,
     transition noise Omega (paper 6.4: 1e-9)."""
+    RULES: ClassVar[dict] = {"m0": NONNEGATIVE, "Q0": POSITIVE, "Omega": NONNEGATIVE}
+    """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+
 
     m0: float = 0.0175
     Q0: float = 1e-2
@@ -414,6 +640,11 @@ class ModelBasedConfig:
     inertial parameters, systems/inertial_estimator.py) and ``tactile_physics`` (the mass
     from the pads' physics, systems/tactile_mass.py). Both start from ``control.kalman``'s
     m0 (and ``tactile_physics`` from its Q0 and Omega)."""
+    RULES: ClassVar[dict] = {
+        "tau_model_std": NONNEGATIVE, "iterations": Rule(low=1), "omega_mass": NONNEGATIVE,
+        "omega_shape": NONNEGATIVE, "force_model_std": NONNEGATIVE, "prefilter_hz": Rule(low=0.0, sentinel=-1.0)}
+    """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+
 
     tau_model_std: float = 1e-3
     """A floor [N m] added (in variance) to the sensing model's torque noise in the inertial
@@ -449,6 +680,12 @@ class ModelBasedConfig:
 @dataclass
 class ControlConfig:
     """The composite test controller (paper 6.4) and the test-time measurement noise."""
+    RULES: ClassVar[dict] = {
+        "feedback_fraction": Rule(low=0.0, sentinel=-1.0), "fixed_mass": NONNEGATIVE,
+        "torque_model_std": NONNEGATIVE, "sensor_model_std": NONNEGATIVE, "object_loss_m": POSITIVE,
+        "estimator": Rule(choices=("exact", "linearized"))}
+    """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+
 
     feedback_fraction: float = -1.0
     """Low-gain PD as a fraction of the training PID gains; < 0 means the paper's value for
@@ -483,6 +720,15 @@ class LwprParams:
     """LWPR hyper-parameters of one map (names as in drake_tactile.lwpr.LWPR; see
     shared LWPR_SPEC.md for their meaning). ``norm_in``/``norm_out`` are taken from the
     training data's ranges (the LWPR doc's advice) unless given."""
+    RULES: ClassVar[dict] = {
+        "init_D": POSITIVE, "init_D_acc": Rule(low=0.0, open=True, sentinel=-1.0),
+        "init_D_sensor": Rule(low=0.0, open=True, sentinel=-1.0), "init_alpha": POSITIVE,
+        "w_gen": Rule(low=0.0, high=1.0, open=True), "w_prune": Rule(low=0.0, high=1.0), "penalty": NONNEGATIVE,
+        "init_lambda": Rule(low=0.0, high=1.0), "final_lambda": Rule(low=0.0, high=1.0),
+        "tau_lambda": Rule(low=0.0, high=1.0), "add_threshold": Rule(low=0.0, high=1.0), "cutoff": NONNEGATIVE,
+        "n_epochs": Rule(low=1), "seed": NONNEGATIVE, "norm_in": POSITIVE, "norm_out": POSITIVE}
+    """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+
 
     init_D: float = 300.0
     """Initial distance metric (diagonal) in the range-normalised input space."""
@@ -521,6 +767,14 @@ maps among 0, 1, 2, 4, the direct map among 0, 1, 2 (ball) and 0, 1 (dumbbell); 
 @dataclass
 class LearningConfig:
     """What is learned from the PID data (paper 6.5)."""
+    RULES: ClassVar[dict] = {
+        "m1": NONNEGATIVE, "m2": Rule(low=0.0, open=True, sentinel=-1.0),
+        "direct_masses": Rule(low=0.0, min_length=1),
+        "torque_excited_copies": Rule(low=0, sentinel=-1), "sensor_excited_copies": Rule(low=0, sentinel=-1),
+        "direct_excited_copies": Rule(low=0, sentinel=-1), "direct_dagger_rounds": NONNEGATIVE,
+        "direct_dagger_trials": Rule(low=1)}
+    """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+
 
     m1: float = 0.005
     """Lighter labelled mass of the torque and sensor maps."""
@@ -570,6 +824,10 @@ class LearningConfig:
     def m2_for(self, task: str) -> float:
         return self.m2 if self.m2 > 0 else {"ball": 0.03, "dumbbell": 0.06}[task]
 
+    def check(self, prefix: str = "") -> None:
+        if self.m2 != -1.0 and self.m2 <= self.m1:
+            raise ConfigError(f"{prefix}m2: must be above {prefix}m1 = {self.m1:g}, got {self.m2:g}")
+
 
 @dataclass
 class MassScheduleConfig:
@@ -579,19 +837,40 @@ class MassScheduleConfig:
     schedule, ball 0.03 -> 0, dumbbell 0 -> 0.06; set start/end >= 0 to override);
     ``sine``: start + amplitude sin(2 pi t / period); ``steps``: ``values[i]`` from
     ``times[i]`` [s] on (``values[0]`` before ``times[0]``)."""
+    RULES: ClassVar[dict] = {
+        "kind": Rule(choices=("linear", "sine", "steps")), "start": Rule(low=0.0, sentinel=-1.0),
+        "end": Rule(low=0.0, sentinel=-1.0), "period": POSITIVE, "times": NONNEGATIVE, "values": NONNEGATIVE}
+    """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+
 
     kind: str = "linear"
     start: float = -1.0
+    """-1: the task's default (linear) or 0.015 (sine)."""
     end: float = -1.0
+    """-1: the task's default (linear)."""
     amplitude: float = 0.01
     period: float = 2.0
     times: list[float] = field(default_factory=list)
     values: list[float] = field(default_factory=list)
 
+    def check(self, prefix: str = "") -> None:
+        if self.kind == "steps":
+            if not self.values or len(self.values) != len(self.times) + 1:
+                raise ConfigError(f"{prefix}values: schedule kind 'steps' needs len(values) == len(times) + 1, "
+                                  f"got {len(self.values)} values and {len(self.times)} times")
+            if any(b <= a for a, b in zip(self.times, self.times[1:])):
+                raise ConfigError(f"{prefix}times: must increase, got {self.times}")
+
 
 @dataclass
 class ExperimentConfig:
     """One whole experiment (``experiments/run_diagram.py``)."""
+    RULES: ClassVar[dict] = {
+        "task": Rule(choices=TASKS), "trials": Rule(low=1), "seed": NONNEGATIVE,
+        "test_trajectories": FINITE, "training_trajectories": FINITE, "validation_trajectories": FINITE,
+        "split": Rule(choices=("test", "validation")), "test_steps": NONNEGATIVE}
+    """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+
 
     task: str = "ball"
     strategies: list[str] = field(default_factory=list)

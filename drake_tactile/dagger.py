@@ -49,6 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_tactile.artifacts import git_commit
+from drake_tactile.cli import worker_pool
 from drake_tactile.config import ExcitationConfig, ExperimentConfig, config_hash, dump_config
 from drake_tactile.data import (
     DEFAULT_CACHE_DIR,
@@ -344,15 +345,13 @@ def run_trials(config: ExperimentConfig, strategy: str, trajectories, model_path
     """``config.trials`` trials of ``strategy`` on each of ``trajectories`` in up to
     ``config.data.workers`` processes; one record per trial (status, reason, hand RMSE
     whole and over the last :data:`~drake_tactile.metrics.TAIL` steps, wall time)."""
-    import multiprocessing
-
     jobs = [(float(tr), k) for tr in trajectories for k in range(config.trials)]
     workers = max(1, min(int(config.data.workers), len(jobs)))
     cfg_yaml = dump_config(config)
     path = str(model_path) if model_path else None
     if workers == 1:
         return _eval_worker((cfg_yaml, strategy, jobs, path))
-    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+    with worker_pool(workers) as pool:
         parts = pool.map(_eval_worker, [(cfg_yaml, strategy, jobs[i::workers], path) for i in range(workers)])
     order = {j: i for i, j in enumerate(jobs)}
     return sorted((r for p in parts for r in p), key=lambda r: order[(r["trajectory"], r["trial"])])

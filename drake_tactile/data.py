@@ -40,7 +40,6 @@ import dataclasses
 import hashlib
 import io
 import json
-import multiprocessing
 import sys
 import time
 import zipfile
@@ -54,6 +53,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from drake_tactile.artifacts import atomic_write, git_commit
+from drake_tactile.cli import worker_pool
 from drake_tactile.config import (
     DataConfig,
     ExcitationConfig,
@@ -500,7 +500,7 @@ def collect(
         for i, job in enumerate(jobs, 1):
             report(i, _collect_one(job))
     else:
-        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        with worker_pool(workers) as pool:
             for i, result in enumerate(pool.imap_unordered(_collect_one, jobs), 1):
                 report(i, result)
     bar.close(f"collect {task}: recorded {len(jobs)} of {len(paths)} trials ({len(paths) - len(jobs)} cached) "

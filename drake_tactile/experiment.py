@@ -23,6 +23,8 @@ signals):
   oracle's feed-forward at the same desired and measured state and the true mass [N m].
 """
 
+import contextlib
+import copy
 import dataclasses
 import multiprocessing
 import platform
@@ -35,7 +37,8 @@ import numpy as np
 
 from drake_tactile.artifacts import ResultsFolder
 from drake_tactile.claims import write_claims
-from drake_tactile.config import ExperimentConfig, SceneConfig, config_hash, dump_config
+from drake_tactile.cli import die_with_parent, worker_pool
+from drake_tactile.config import ConfigError, ExperimentConfig, SceneConfig, check_config, config_hash, dump_config
 from drake_tactile.data import CollectionConfigs, collect, load_dataset
 from drake_tactile.learning import (direct_model_path, evaluate_map, train_direct, train_direct_part,
                                     train_linear_in_mass)
@@ -56,10 +59,6 @@ from drake_tactile.trajectories import (
     validation_trajectories,
 )
 
-SPLITS = ("test", "validation")
-"""Values of ExperimentConfig.split."""
-
-
 def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
@@ -69,8 +68,12 @@ def _log(msg: str) -> None:
 
 def resolve(config: ExperimentConfig) -> ExperimentConfig:
     """Fills the task-dependent defaults (strategies, trajectories, schedule) in a copy and
-    checks everything that needs no data or models, so a bad config fails before any work."""
-    c = dataclasses.replace(config)
+    checks everything that needs no data or models, so a bad config fails before any work:
+    every field's type and range (:func:`~drake_tactile.config.check_config`; a
+    :class:`~drake_tactile.config.ConfigError` names the key), then what depends on several
+    fields. :func:`defaults_applied` lists the defaults that were filled in."""
+    c = copy.deepcopy(config)
+    check_config(c)
     check_task(c.task)
     c.scene = dataclasses.replace(c.scene, task=c.task)
     c.learning = c.learning.with_task_defaults(c.task)
@@ -78,58 +81,84 @@ def resolve(config: ExperimentConfig) -> ExperimentConfig:
         c.strategies = strategies_for(c.task)
     if len(set(c.strategies)) != len(c.strategies):
         dupes = sorted({s for s in c.strategies if c.strategies.count(s) > 1})
-        raise ValueError(f"duplicate strategies: {', '.join(dupes)}")
+        raise ConfigError(f"strategies: duplicate strategies: {', '.join(dupes)}")
     for s in c.strategies:
-        check_strategy(s, c.task)
-    if not c.test_trajectories:
-        c.test_trajectories = trajectory_names(c.task, c.trajectory)
-    if not c.training_trajectories:
-        c.training_trajectories = training_trajectories(c.task, c.trajectory)
-    if not c.validation_trajectories:
-        c.validation_trajectories = validation_trajectories(c.task, c.trajectory)
+        with _as_config_error("strategies"):
+            check_strategy(s, c.task)
+    with _as_config_error("test_trajectories"):
+        if not c.test_trajectories:
+            c.test_trajectories = trajectory_names(c.task, c.trajectory)
+        if not c.training_trajectories:
+            c.training_trajectories = training_trajectories(c.task, c.trajectory)
+        if not c.validation_trajectories:
+            c.validation_trajectories = validation_trajectories(c.task, c.trajectory)
     clash = sorted(set(c.validation_trajectories) & (set(c.training_trajectories) | set(c.test_trajectories)))
     if clash:
-        raise ValueError(f"validation trajectories {clash} are also training or test trajectories")
-    if c.split not in SPLITS:
-        raise ValueError(f"unknown split {c.split!r}; valid: {', '.join(SPLITS)}")
+        raise ConfigError(f"validation_trajectories: {clash} are also training or test trajectories")
     sched = dataclasses.replace(c.schedule)
     if sched.kind == "linear":
         start, end = {"ball": (0.03, 0.0), "dumbbell": (0.0, 0.06)}[c.task]
-        sched.start = start if sched.start < 0 else sched.start
-        sched.end = end if sched.end < 0 else sched.end
+        sched.start = start if sched.start == -1 else sched.start
+        sched.end = end if sched.end == -1 else sched.end
     elif sched.kind == "sine":
-        sched.start = 0.015 if sched.start < 0 else sched.start
-    elif sched.kind == "steps":
-        if not sched.values or len(sched.values) != len(sched.times) + 1:
-            raise ValueError("schedule kind 'steps' needs len(values) == len(times) + 1")
-    else:
-        raise ValueError(f"unknown schedule kind {sched.kind!r}; valid: linear, sine, steps")
+        sched.start = 0.015 if sched.start == -1 else sched.start
     c.schedule = sched
-    for name, low in (("direct_dagger_rounds", 0), ("direct_dagger_trials", 1)):
-        n = getattr(c.learning, name)
-        if isinstance(n, bool) or not isinstance(n, int) or n < low:
-            raise ValueError(f"learning.{name} must be an integer >= {low}, got {n!r}")
-    if c.trials < 1:
-        raise ValueError("trials must be >= 1")
-    if not (np.isfinite(c.scene.time_step) and c.scene.time_step > 0):
-        raise ValueError(f"scene.time_step must be > 0, got {c.scene.time_step}")
     if abs(c.trajectory.time_step - c.scene.time_step) > 1e-15:
-        raise ValueError(f"trajectory.time_step {c.trajectory.time_step} != scene.time_step {c.scene.time_step}")
-    k = c.control.kalman
-    if not (np.isfinite(k.Q0) and k.Q0 > 0 and np.isfinite(k.m0) and np.isfinite(k.Omega) and k.Omega >= 0):
-        raise ValueError(f"control.kalman needs finite m0, Q0 > 0 and Omega >= 0, got m0={k.m0}, Q0={k.Q0}, "
-                         f"Omega={k.Omega}")
-    if c.control.estimator not in ("exact", "linearized"):
-        raise ValueError(f"unknown control.estimator {c.control.estimator!r}; valid: exact, linearized")
-    resolve_sensing(c.sensing)
-    d = c.disturbance
-    if len(d.force_N) != 3 or not np.all(np.isfinite(d.force_N)) or d.start_s < 0 or d.duration_s < 0:
-        raise ValueError(f"disturbance needs 3 finite force_N components and start_s, duration_s >= 0, got {d}")
+        raise ConfigError(f"trajectory.time_step: {c.trajectory.time_step} != scene.plant.time_step "
+                          f"{c.scene.time_step} (the control step is the plant's)")
+    with _as_config_error("sensing"):
+        resolve_sensing(c.sensing)
     # The schedule and the trajectories (reach, IK) are checked here, before data or training.
-    for name in dict.fromkeys(list(c.test_trajectories) + list(c.training_trajectories)):
-        jt = joint_trajectory(c.task, name, c.trajectory)
-        mass_schedule(c, jt.n_steps)
+    keys = ("test_trajectories", "training_trajectories") + (("validation_trajectories",) if c.split == "validation"
+                                                              else ())
+    for key in keys:
+        for name in getattr(c, key):
+            with _as_config_error(f"{key} {name:g}"):
+                jt = joint_trajectory(c.task, name, c.trajectory)
+            with _as_config_error("schedule"):
+                mass_schedule(c, jt.n_steps)
     return c
+
+
+@contextlib.contextmanager
+def _as_config_error(key: str):
+    """A ``ValueError`` of the block as a :class:`ConfigError` about ``key`` (resolve's checks
+    that call into the scene, the trajectories or the sensing model)."""
+    try:
+        yield
+    except ConfigError:
+        raise
+    except ValueError as err:
+        raise ConfigError(f"{key}: {err}") from err
+
+
+def defaults_applied(config: ExperimentConfig) -> list[str]:
+    """``key = value (why)`` for every default a resolved ``config`` runs with where its
+    field was left at its "default" marker (-1 or empty): the task's trajectories, schedule,
+    labelled mass, feedback gains and excited copies, and the sensing model's values."""
+    notes = []
+    for key in ("test_trajectories", "training_trajectories", "validation_trajectories"):
+        notes.append(f"{key} = {getattr(config, key)}")
+    task = config.task
+    if config.schedule.kind in ("linear", "sine"):
+        notes.append(f"schedule = {config.schedule.kind} from {config.schedule.start:g}"
+                     + (f" to {config.schedule.end:g}" if config.schedule.kind == "linear" else ""))
+    notes.append(f"learning.m2 = {config.learning.m2_for(task):g}" + (" (task default)" if config.learning.m2 == -1
+                                                                     else ""))
+    for kind in ("torque", "sensor", "direct"):
+        notes.append(f"learning.{kind}_excited_copies = {config.learning.excited_copies(kind)}")
+    notes.append(f"control.feedback_fraction = {config.control.feedback_fraction_for(task):g}"
+                 + (" (task default)" if config.control.feedback_fraction == -1 else ""))
+    params = resolve_sensing(config.sensing)
+    defaulted = [f.name for f in dataclasses.fields(config.sensing) if getattr(config.sensing, f.name) == -1.0]
+    if defaulted:
+        notes.append(f"sensing ({config.sensing.model} model defaults): "
+                     + ", ".join(f"{n} = {getattr(params, n):g}" for n in defaulted))
+    mb = config.control.model_based
+    if mb.prefilter_hz == -1:
+        notes.append(f"control.model_based.prefilter_hz = {mb.prefilter_for(params.acceleration_cutoff_hz):g} "
+                     "(half the acceleration cutoff)")
+    return notes
 
 
 def trial_trajectories(config: ExperimentConfig) -> list[float]:
@@ -145,6 +174,7 @@ def mass_schedule(config: ExperimentConfig, n_steps: int) -> np.ndarray:
     t = np.arange(n_steps) * dt
     if s.kind == "linear":
         m = s.start + (s.end - s.start) * np.arange(n_steps) / max(n_steps - 1, 1)
+        m = np.clip(m, min(s.start, s.end), max(s.start, s.end))  # rounding must not leave [start, end]
     elif s.kind == "sine":
         m = s.start + s.amplitude * np.sin(2 * np.pi * t / s.period)
     else:
@@ -289,7 +319,8 @@ def _start_direct_training(config: ExperimentConfig, columns) -> subprocess.Pope
     YAML, the columns on its command line."""
     proc = subprocess.Popen([sys.executable, "-c", "import sys; from drake_tactile.experiment import "
                              "_train_direct_main; _train_direct_main(sys.stdin.read(), sys.argv[1:])",
-                             *[str(c) for c in columns]], stdin=subprocess.PIPE, text=True)
+                             *[str(c) for c in columns]], stdin=subprocess.PIPE, text=True,
+                            start_new_session=True)  # Ctrl-C goes to the caller, which kills it
     proc.stdin.write(dump_config(config))
     proc.stdin.close()
     return proc
@@ -300,6 +331,7 @@ def _train_direct_main(config_yaml: str, columns) -> None:
     into the model cache's part file."""
     from pydrake.common.yaml import yaml_load_typed
 
+    die_with_parent()
     config = yaml_load_typed(schema=ExperimentConfig, data=config_yaml)
     base = load_dataset(config.task, config.learning.direct_masses, config.training_trajectories,
                         collection_configs(config), copies=config.learning.excited_copies("direct"), progress=False)
@@ -532,7 +564,11 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: 
     with ResultsFolder(out_dir, config_hash=config_hash(config)) as results_folder:
         out = results_folder.path
         (out / "traces").mkdir(parents=True, exist_ok=True)
-        results_folder.write_text("config.yaml", dump_config(config))
+        notes = defaults_applied(config)
+        results_folder.write_text("config.yaml", "".join(f"# {n}\n" for n in notes) + dump_config(config))
+        _log(f"{config.task}: running with")
+        for n in notes:
+            _log(f"  {n}")
         _log(f"[1/4] data + models for {config.task}: strategies {', '.join(config.strategies)}")
         t0 = time.perf_counter()
         models, regression = prepare_models(config)
@@ -558,8 +594,8 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: 
             else:
                 # One (strategy, trajectory) at a time to whichever worker is free: each
                 # builds only the rigs of the groups it runs.
-                with ctx.Pool(min(workers, len(groups)), initializer=_init_trial_worker,
-                              initargs=(init, initargs, cfg_yaml, str(out))) as pool:
+                with worker_pool(min(workers, len(groups)), initializer=_init_trial_worker,
+                                 initargs=(init, initargs, cfg_yaml, str(out))) as pool:
                     results = [r for part in pool.imap_unordered(_run_combo, groups) for r in part]
         bar.close(f"trials: {len(jobs)} in {bar.elapsed:.1f} s on {workers} worker(s)")
         t_test = time.perf_counter() - t0

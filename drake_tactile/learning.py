@@ -105,28 +105,35 @@ def _cached_model(path: Path, meta_path: Path, n_in: int, n_out: int):
     None) of an unusable one, (None, None, None, None) if there is none."""
     if not (path.exists() or meta_path.exists()):
         return None, None, None, None
+
+    def unusable(where: Path, why: str):
+        return None, None, f"{where}: {why}", None
+
     try:
         meta = json.loads(meta_path.read_text())
-        data = path.read_bytes()
     except (OSError, ValueError) as err:
-        return None, None, f"unreadable ({type(err).__name__}: {err})", None
+        return unusable(meta_path, f"unreadable ({type(err).__name__}: {' '.join(str(err).split())})")
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        return unusable(path, f"unreadable ({type(err).__name__}: {err.strerror or err})")
     if not isinstance(meta, dict) or meta.get("version") != MODEL_CACHE_VERSION \
             or not isinstance(meta.get("sha256"), str):
-        return None, None, f"{meta_path.name} lacks the version {MODEL_CACHE_VERSION} record with a sha256", None
+        return unusable(meta_path, f"lacks the version {MODEL_CACHE_VERSION} record with a sha256")
     seconds = meta.get("train_seconds")
     if not isinstance(seconds, (int, float)) or not math.isfinite(seconds) or seconds < 0:
-        return None, None, f"{meta_path.name}: train_seconds {seconds!r} is not a duration", None
+        return unusable(meta_path, f"train_seconds {seconds!r} is not a duration")
     digest = hashlib.sha256(data).hexdigest()
     if digest != meta["sha256"]:
-        return None, None, (f"content sha256 {digest[:12]}... ({len(data)} bytes) differs from the one recorded "
-                            f"at save ({meta['sha256'][:12]}..., {meta.get('bytes')} bytes)"), None
+        return unusable(path, f"content sha256 {digest[:12]}... ({len(data)} bytes) differs from the one recorded "
+                              f"at save in {meta_path.name} ({meta['sha256'][:12]}..., {meta.get('bytes')} bytes)")
     try:
         model = LWPR.from_bytes(data, source=str(path))
     except ValueError as err:
         return None, None, str(err), None
     if model.n_features_in_ != n_in or model.n_outputs_ != n_out or model._y1d:
-        return None, None, (f"model maps {model.n_features_in_} -> {model.n_outputs_}, the map needs "
-                            f"{n_in} -> {n_out}"), None
+        return unusable(path, f"model maps {model.n_features_in_} -> {model.n_outputs_}, the map needs "
+                              f"{n_in} -> {n_out}")
     return model, float(seconds), None, meta
 
 
@@ -203,14 +210,14 @@ def _train_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, p
         else:
             y_hat = model.predict(X_test)
             if not np.isfinite(y_hat).all():
-                model, problem = None, "non-finite predictions on the held-out data"
+                model, problem = None, f"{path}: non-finite predictions on the held-out data"
             else:
                 err, err_plain = _held_out_nmse(Y_test, y_hat, plain)
                 atomic_write_text(meta_path, json.dumps(dict(meta, held_out={
                     "sha256": digest, "nmse": err, "nmse_plain": err_plain})))
     cached = model is not None
     if problem is not None:
-        print(f"  {kind}: cached model {path} unusable: {problem}; retraining", file=sys.stderr, flush=True)
+        print(f"  {kind}: cached model unusable: {problem}; retraining", file=sys.stderr, flush=True)
     if not cached:
         model = make_lwpr(params, X_train, Y_train)
         with Progress(model.n_epochs, f"train {kind} ({X_train.shape[0]} samples, {X_train.shape[1]} -> "

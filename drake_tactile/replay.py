@@ -34,6 +34,8 @@ import os
 import re
 from pathlib import Path
 
+import zipfile
+
 import numpy as np
 from pydrake.geometry import (
     Cylinder,
@@ -97,8 +99,12 @@ def load_trace(trace) -> dict:
     path = Path(trace)
     if not path.is_file():
         raise FileNotFoundError(f"trace file not found: {path}")
-    with np.load(path) as d:
-        return {k: d[k] for k in d.files}
+    try:
+        with np.load(path) as d:
+            return {k: d[k] for k in d.files}
+    except (zipfile.BadZipFile, EOFError, ValueError, OSError) as err:
+        raise ValueError(f"{path}: not a readable trace file (.npz; {type(err).__name__}: "
+                         f"{' '.join(str(err).split())})") from None
 
 
 def scene_config_of(config) -> SceneConfig:
@@ -137,7 +143,7 @@ def frame_indices(t: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
     return times, idx
 
 
-def _check_trace(trace: dict) -> None:
+def check_trace(trace: dict) -> None:
     missing = [k for k in ("t", "q", "p", "p_d") if k not in trace]
     if missing:
         raise ValueError(f"trace lacks {', '.join(missing)} (a replay needs the plant positions 'q', written by "
@@ -224,7 +230,7 @@ def write_replay(trace, config=None, out_html=None, *, fps: float = 50.0, force_
     if force_scale < 0:
         raise ValueError(f"force_scale must be >= 0, got {force_scale}")
     data = load_trace(trace)
-    _check_trace(data)
+    check_trace(data)
     scene_config = scene_config_of(config)
     times, idx = frame_indices(data["t"], fps)
 

@@ -305,18 +305,52 @@ def _trials_task(config: ExperimentConfig, models_and_regression, jobs, keep_tra
 # ----------------------------------------------------------------------------- files
 
 
+def check_scheduler(address: str, timeout_s: float = 5.0) -> None:
+    """An :class:`~drake_tactile.cli.InputError` naming ``address`` unless something accepts a
+    TCP connection there within ``timeout_s`` (checked before any work; Dask's own client
+    waits ~40 s and then fails with a traceback)."""
+    from urllib.parse import urlsplit
+
+    from drake_tactile.cli import InputError
+
+    parts = urlsplit(address if "://" in address else f"tcp://{address}")
+    if parts.scheme not in ("tcp", "tls"):
+        raise InputError(f"--scheduler {address}: expected tcp://HOST:PORT (or tls://), got scheme {parts.scheme!r}")
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError as err:
+        raise InputError(f"--scheduler {address}: {err}") from None
+    if not host or port is None:
+        raise InputError(f"--scheduler {address}: expected tcp://HOST:PORT")
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as err:
+        raise InputError(f"--scheduler {address}: nothing answers at {host}:{port} "
+                         f"({err.strerror or type(err).__name__}); start one with `dask scheduler`") from None
+
+
 def cell_path(out_dir: Path, cell_id: str) -> Path:
     return Path(out_dir) / "cells" / f"{cell_id}.json"
 
 
-def load_cell(out_dir: Path, cell_id: str) -> dict | None:
-    """The saved record of a cell, or None if it is missing or not a complete record of it."""
+def read_cell(out_dir: Path, cell_id: str) -> tuple[dict | None, str | None]:
+    """(the saved record of a cell, None), (None, None) if there is none, or (None, why) if
+    its file is there but is not a complete record of it (damaged)."""
     path = cell_path(out_dir, cell_id)
+    if not path.exists():
+        return None, None
     try:
         rec = json.loads(path.read_text())
-    except (OSError, ValueError):
-        return None
-    return rec if isinstance(rec, dict) and rec.get("cell_id") == cell_id and "trials" in rec else None
+    except (OSError, ValueError) as err:
+        return None, f"unreadable ({type(err).__name__}: {' '.join(str(err).split())})"
+    if not isinstance(rec, dict) or rec.get("cell_id") != cell_id or "trials" not in rec:
+        return None, "not a complete record of this cell (cell_id or trials missing)"
+    return rec, None
+
+
+def load_cell(out_dir: Path, cell_id: str) -> dict | None:
+    """The saved record of a cell, or None if it is missing or not a complete record of it."""
+    return read_cell(out_dir, cell_id)[0]
 
 
 def write_cell(out_dir: Path, cell: Cell, result: dict, provenance: dict) -> Path:
@@ -407,6 +441,10 @@ def run_sweep(cells: list[Cell], out_dir, client, *, unit: str = "cell", keep_tr
         {"grid": grid, "grid_values": grid_values, "seeds": sorted({c.seed for c in cells}),
          "cells": [c.cell_id for c in cells]}, indent=1).encode()))
     todo = unfinished(cells, out_dir)
+    for c in todo:
+        problem = read_cell(out_dir, c.cell_id)[1]
+        if problem is not None:
+            _log(f"sweep: cell {c.cell_id} ({cell_path(out_dir, c.cell_id)}) is damaged: {problem}; running it again")
     if todo and client is None:
         raise ValueError(f"{len(todo)} unfinished cells and no Dask client")
     report = SweepReport(cells=len(cells), skipped=len(cells) - len(todo), ran=0)

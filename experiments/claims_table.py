@@ -17,6 +17,7 @@ import json
 import sys
 from pathlib import Path
 
+from drake_tactile.cli import checking, run
 from drake_tactile.claims import CLAIMS, cell_config, evaluate_claims, with_pushes
 
 REPO = Path(__file__).resolve().parent.parent
@@ -28,7 +29,10 @@ def load(results_dir) -> dict:
     path = Path(results_dir) / "metrics.json"
     if not path.is_file():
         raise FileNotFoundError(f"no metrics.json in {results_dir}")
-    return json.loads(path.read_text())
+    try:
+        return json.loads(path.read_text())
+    except ValueError as err:
+        raise ValueError(f"{path}: not valid JSON ({err})") from None
 
 
 def load_push_cells(sweep_dirs) -> list[dict]:
@@ -141,6 +145,10 @@ def rewrite_readme(readme: Path, block: str) -> None:
 
 
 def main(argv=None) -> int:
+    return run(_main, argv, tool="claims_table")
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("results", nargs="+", help="results folders with ideal sensing (e.g. results/ball results/dumbbell)")
     p.add_argument("--realistic", nargs="+", default=[], help="results folders with realistic sensing")
@@ -149,13 +157,10 @@ def main(argv=None) -> int:
     p.add_argument("--write-readme", action="store_true", help="rewrite the README's results block in place")
     p.add_argument("--readme", default=str(REPO / "README.md"), help="the README to rewrite (default: the repo's)")
     args = p.parse_args(argv)
-    try:
+    with checking():
         block = results_block(args.results, args.realistic, args.push, args.push_realistic)
         if args.write_readme:
             rewrite_readme(Path(args.readme), block)
-    except (FileNotFoundError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
     print(block, end="")
     return 0
 

@@ -10,6 +10,7 @@ Prints the files (stdout); progress on stderr. See drake_tactile/data.py.
 """
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -21,22 +22,32 @@ from drake_tactile.allocator import preload_fast_allocator  # noqa: E402
 if __name__ == "__main__":
     preload_fast_allocator()  # re-executes on a faster malloc if one is installed, before the heavy imports
 
+from drake_tactile.cli import checking, run  # noqa: E402
 from drake_tactile.config import TASKS, add_config_arguments, config_from_args  # noqa: E402
 from drake_tactile.data import DEFAULT_CACHE_DIR, collect  # noqa: E402
-from drake_tactile.experiment import collection_configs  # noqa: E402
-from drake_tactile.trajectories import WorkspaceError  # noqa: E402
+from drake_tactile.experiment import collection_configs, resolve  # noqa: E402
+from drake_tactile.trajectories import joint_trajectory, parse_trajectory  # noqa: E402
 
 
 def parse_masses(text: str) -> list[float]:
     """'a,b,c' or 'start:stop:step' (inclusive)."""
-    if ":" in text:
-        start, stop, step = (float(x) for x in text.split(":"))
-        n = int(round((stop - start) / step)) + 1
-        return [round(start + i * step, 9) for i in range(n)]
-    return [float(x) for x in text.split(",") if x.strip()]
+    try:
+        if ":" in text:
+            start, stop, step = (float(x) for x in text.split(":"))
+            if not (step > 0 and stop >= start and (stop - start) / step < 1e4):
+                raise ValueError("start:stop:step needs step > 0, stop >= start and at most 10^4 values")
+            n = int(round((stop - start) / step)) + 1
+            return [round(start + i * step, 9) for i in range(n)]
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError as err:
+        raise ValueError(f"--masses {text!r}: {err} (expected m1,m2,... or start:stop:step)") from None
 
 
 def main(argv=None) -> int:
+    return run(_main, argv, tool="collect_data")
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", required=True, help=f"one of: {', '.join(TASKS)}")
     p.add_argument("--masses", required=True, help="comma list or start:stop:step")
@@ -47,18 +58,21 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, help="worker processes (default data.workers)")
     add_config_arguments(p)
     args = p.parse_args(argv)
-    config = config_from_args(args, task=args.task)
-    if args.workers is not None:
-        config.data.workers = args.workers
-    try:
+    with checking():
+        config = config_from_args(args, task=args.task)
+        if args.workers is not None:
+            config.data.workers = args.workers
+        config = resolve(config)
         masses = parse_masses(args.masses)
+        if not masses or not all(math.isfinite(m) and m >= 0 for m in masses):
+            raise ValueError(f"--masses: expected finite masses >= 0, got {args.masses!r}")
         configs = collection_configs(config)
-        trajectories = args.trajectories.split(",") if args.trajectories else None
-        t0 = time.perf_counter()
-        paths = collect(args.task, masses, trajectories, configs, cache_dir=args.out)
-    except (ValueError, WorkspaceError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        trajectories = [parse_trajectory(config.task, t, config.trajectory) for t in args.trajectories.split(",")] \
+            if args.trajectories else config.training_trajectories
+        for tr in trajectories:
+            joint_trajectory(config.task, tr, config.trajectory)  # reachable: checked before any work
+    t0 = time.perf_counter()
+    paths = collect(args.task, masses, trajectories, configs, cache_dir=args.out)
     for path in paths:
         print(path)
     print(f"{len(paths)} files in {time.perf_counter() - t0:.2f} s", file=sys.stderr)

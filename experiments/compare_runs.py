@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_tactile.cli import run
 from drake_tactile.metrics import TAIL, mass_metrics, mass_var_floor, tracking_metrics
 
 M_RANGE = {"ball": (0.005, 0.03), "dumbbell": (0.005, 0.06)}
@@ -51,6 +52,10 @@ def _cell(rows, key, scale="{:.3g}"):
 
 
 def main(argv=None) -> int:
+    return run(_main, argv, tool="compare_runs")
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("a")
     p.add_argument("b")

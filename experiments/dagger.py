@@ -26,6 +26,7 @@ import sys
 import time
 from pathlib import Path
 
+from drake_tactile.cli import checking, run
 from drake_tactile.config import TASKS, add_config_arguments, apply_cli_overrides, config_from_args
 from drake_tactile.dagger import run_study
 from drake_tactile.experiment import resolve
@@ -34,6 +35,10 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 def main(argv=None) -> int:
+    return run(_main, argv, tool="dagger")
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", choices=TASKS, default="dumbbell", help="dumbbell (default) or ball")
     p.add_argument("--rounds", type=int, default=3, help="DAgger rounds after the paper's map (default 3)")
@@ -41,24 +46,21 @@ def main(argv=None) -> int:
     p.add_argument("--out", help="output folder (default results/dagger_<task>/)")
     add_config_arguments(p)
     args = p.parse_args(argv)
-    overrides, args.set = args.set, []
-    config = config_from_args(args, task=args.task)
-    apply_cli_overrides(config, overrides)
-    if args.trials is not None:
-        config.trials = args.trials
-    out = Path(args.out) if args.out else REPO / "results" / f"dagger_{config.task}"
-    t0 = time.perf_counter()
-    try:
+    with checking():
+        overrides, args.set = args.set, []
+        config = config_from_args(args, task=args.task)
+        apply_cli_overrides(config, overrides)
+        if args.trials is not None:
+            config.trials = args.trials
+        out = Path(args.out) if args.out else REPO / "results" / f"dagger_{config.task}"
         if args.rounds < 0:
             raise ValueError(f"--rounds must be >= 0, got {args.rounds}")
         config.strategies = ["direct"]
-        doc = run_study(resolve(config), args.rounds, out)
-    except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    except OSError as err:
-        print(f"error: cannot write results to {out}: {err.strerror or err}", file=sys.stderr)
-        return 2
+        config = resolve(config)
+        if out.exists() and not out.is_dir():
+            raise ValueError(f"--out {out}: exists and is not a folder")
+    t0 = time.perf_counter()
+    doc = run_study(config, args.rounds, out)
     ref = doc["reference"]
     header = ["round", "samples", "RFs"] + [f"{s[:3]} {tr}" for s in ("validation", "test") for tr in doc["rounds"][0][s]]
     print(" | ".join(header))

@@ -19,6 +19,7 @@ import argparse
 import json
 import sys
 
+from drake_tactile.cli import run
 from drake_tactile.config import TASKS, add_config_arguments, config_from_args
 from drake_tactile.experiment import resolve
 from drake_tactile.inspection import grip_limit
@@ -29,6 +30,10 @@ DIRECTIONS = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 
 
 
 def main(argv=None) -> int:
+    return run(_main, argv, tool="grip_limits")
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", choices=TASKS, default="ball")
     p.add_argument("--mass", type=float, default=0.03)

@@ -21,13 +21,18 @@ import json
 import sys
 
 
+from drake_tactile.cli import run
 from drake_tactile.config import add_config_arguments, config_from_args
 from drake_tactile.inertial import PI_NAMES, PayloadRegressor, identifiability, trajectory_samples
 from drake_tactile.sensing import resolve_sensing
 from drake_tactile.trajectories import excited_trajectory, joint_trajectory, trajectory_names, training_trajectories
 
 
-def main() -> None:
+def main(argv=None) -> int:
+    return run(_main, argv, tool="identifiability")
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", default="ball", choices=["ball", "dumbbell"])
     p.add_argument("--noise", type=float, default=None,
@@ -36,7 +41,7 @@ def main() -> None:
     p.add_argument("--excited", type=int, default=0, help="excited copies of each training trajectory to add")
     add_config_arguments(p)
     p.add_argument("--out", default=None, help="write the JSON here too")
-    args = p.parse_args()
+    args = p.parse_args(argv)
     cfg = config_from_args(args, task=args.task)
     noise = resolve_sensing(cfg.sensing).torque_noise_std if args.noise is None else args.noise
     if not noise > 0:
@@ -86,4 +91,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

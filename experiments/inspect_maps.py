@@ -16,6 +16,7 @@ import sys
 
 import numpy as np
 
+from drake_tactile.cli import checking, run
 from drake_tactile.config import add_config_arguments, config_from_args
 from drake_tactile.data import load_dataset
 from drake_tactile.experiment import collection_configs, prepare_models, resolve
@@ -23,17 +24,23 @@ from drake_tactile.learning import nmse
 from drake_tactile.map_checks import inertia_identification, sensor_gain_check
 
 
-def main() -> None:
+def main(argv=None) -> int:
+    return run(_main, argv, tool="inspect_maps")
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", default="ball", choices=["ball", "dumbbell"])
     add_config_arguments(p)
     p.add_argument("--no-direct", action="store_true", help="skip the direct map's checks")
     p.add_argument("--masses", default="0.01,0.03,0.05",
                    help="contexts of the held-out-trajectory PID data (direct map generalisation)")
-    args = p.parse_args()
-    cfg = config_from_args(args, task=args.task)
-    cfg.strategies = ["dynamics"] + ([] if args.no_direct else ["direct"])
-    cfg = resolve(cfg)
+    args = p.parse_args(argv)
+    with checking():
+        cfg = config_from_args(args, task=args.task)
+        cfg.strategies = ["dynamics"] + ([] if args.no_direct else ["direct"])
+        cfg = resolve(cfg)
+        masses = [float(m) for m in args.masses.split(",")]
     models, _ = prepare_models(cfg)
     out = {"task": cfg.task, "inertia_ratio": {}, "sensor_gain_ratio": {}}
     m1, m2 = cfg.learning.m1, cfg.learning.m2_for(cfg.task)
@@ -54,7 +61,6 @@ def main() -> None:
             print(f"direct map, trajectory {tr:g}: learned/physical d tau/d s per pad, median "
                   f"{np.round(np.median(r, 0), 2).tolist()}", file=sys.stderr)
         # Generalisation: PID data on the test trajectories the map was not trained on.
-        masses = [float(m) for m in args.masses.split(",")]
         out["direct_nmse_untrained_trajectories"] = {}
         for tr in [t for t in cfg.test_trajectories if t not in cfg.training_trajectories]:
             ds = load_dataset(cfg.task, masses, [tr], collection_configs(cfg), progress=False)
@@ -65,7 +71,8 @@ def main() -> None:
             print(f"direct map on trajectory {tr:g} (not trained on; PID data at masses {masses}): nMSE "
                   f"{np.round(err, 4).tolist()}", file=sys.stderr)
     print(json.dumps(out))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -11,19 +11,25 @@ import argparse
 import json
 import sys
 
+from drake_tactile.cli import checking, run
 from drake_tactile.config import TASKS, add_config_arguments, config_from_args
+from drake_tactile.experiment import resolve
 from drake_tactile.inspection import InspectionConfig, inspect_scene
 
 
 def main(argv=None) -> int:
+    return run(_main, argv, tool="inspect_scene")
+
+
+def _main(argv) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--task", choices=TASKS, default="ball")
     parser.add_argument("--json", action="store_true", help="end with one JSON object on the last line")
     add_config_arguments(parser)
     args = parser.parse_args(argv)
-    config = config_from_args(args, task=args.task)
+    with checking():
+        config = resolve(config_from_args(args, task=args.task))
     scene_config = config.scene
-    scene_config.task = args.task
     print(f"inspecting the {args.task} scene ...", file=sys.stderr)
     result = inspect_scene(scene_config, InspectionConfig())
     width = max(len(k) for k in result)

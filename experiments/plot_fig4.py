@@ -11,11 +11,16 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from drake_tactile.cli import run  # noqa: E402
 from drake_tactile.data import DEFAULT_CACHE_DIR, collect  # noqa: E402
 from drake_tactile.plots import plot_sensor_projection  # noqa: E402
 
 
 def main(argv=None) -> int:
+    return run(_main, argv, tool="plot_fig4")
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--masses", default="0.005,0.01,0.02,0.03")
     p.add_argument("--trajectory", default="1.0", help="size scale of the eight")

@@ -27,12 +27,17 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
+from drake_tactile.cli import run  # noqa: E402
 from drake_tactile.dagger import plot_study as plot_dagger  # noqa: E402
 from drake_tactile.figures import plot_tracking_error  # noqa: E402
 from drake_tactile.sweep import plot_study  # noqa: E402
 
 
 def main(argv=None) -> int:
+    return run(_main, argv, tool="readme_figures")
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default=str(REPO / "docs"), help="output folder (default: the repo's docs/)")
     p.add_argument("--results", default=str(REPO / "results"), help="the results folder (default: the repo's)")

@@ -20,10 +20,15 @@ import sys
 import time
 from pathlib import Path
 
-from drake_tactile.replay import run_config_path, write_replay
+from drake_tactile.cli import checking, run
+from drake_tactile.replay import check_trace, load_trace, run_config_path, scene_config_of, write_replay
 
 
 def main(argv=None) -> int:
+    return run(_main, argv, tool="replay")
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--trace", required=True, help="a trial's traces/*.npz")
     p.add_argument("--config", help="the run's config.yaml (default: next to the trace's traces/ folder)")
@@ -33,14 +38,16 @@ def main(argv=None) -> int:
                    help="pad-load arrow length per newton [m/N] (default 0.4; 0 draws none)")
     args = p.parse_args(argv)
     trace = Path(args.trace)
-    try:
+    with checking():
+        arrays = load_trace(trace)
+        check_trace(arrays)
         config = Path(args.config) if args.config else run_config_path(trace)
         out = Path(args.out) if args.out else trace.resolve().parent.parent / "replays" / f"{trace.stem}.html"
-        t0 = time.perf_counter()
-        path = write_replay(trace, config, out, fps=args.fps, force_scale=args.force_scale)
-    except (ValueError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        scene_config_of(config)
+        if not (args.fps > 0 and args.force_scale >= 0):
+            raise ValueError(f"--fps must be > 0 and --force-scale >= 0, got {args.fps}, {args.force_scale}")
+    t0 = time.perf_counter()
+    path = write_replay(arrays, config, out, fps=args.fps, force_scale=args.force_scale, title=trace.stem)
     print(f"{path} ({path.stat().st_size / 1e6:.2f} MB, {time.perf_counter() - t0:.2f} s)")
     return 0
 

@@ -12,8 +12,9 @@ trials -> metrics.json, figures and diagram exports.
 
 Options map onto drake_tactile.config.ExperimentConfig; --config takes a YAML file of it
 (an unknown key is an error naming it); --set key=value overrides one field (dotted path,
-value parsed as YAML). Exit code: 0 all trials ok, 1 some trials failed (recorded in
-metrics.json with a reason), 2 bad input.
+value parsed as YAML); --check only resolves the config. Exit code: 0 all trials ok, 1 some
+trials failed (recorded in metrics.json with a reason), 2 bad input or environment (one
+line), 130 interrupted, 70 a bug (one line and the path of a log with the traceback).
 """
 
 from drake_tactile.allocator import preload_fast_allocator
@@ -26,14 +27,19 @@ import sys
 import time
 from pathlib import Path
 
-
-from drake_tactile.config import TASKS, add_config_arguments, apply_cli_overrides, config_from_args
-from drake_tactile.experiment import resolve, run_experiment, summary_table
+from drake_tactile.artifacts import check_results_target
+from drake_tactile.cli import checking, run
+from drake_tactile.config import TASKS, add_config_arguments, apply_cli_overrides, config_from_args, dump_config
+from drake_tactile.experiment import defaults_applied, resolve, run_experiment, summary_table
 
 REPO = Path(__file__).resolve().parent.parent
 
 
 def main(argv=None) -> int:
+    return run(_main, argv, tool="run_diagram")
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", choices=TASKS, default=None, help="ball (default) or dumbbell")
     add_config_arguments(p)
@@ -43,53 +49,56 @@ def main(argv=None) -> int:
     p.add_argument("--split", choices=("test", "validation"), default=None,
                    help="run the trials on the test (default) or the validation trajectories")
     p.add_argument("--out", help="output folder (default results/<task>/, results/<task>_validation/ for "
-                                 "--split validation)")
+                                 "--split validation); replaced only if it is empty or an earlier run's")
     p.add_argument("--quick", action="store_true", help="short smoke run (few steps, 1 trial, 1 test trajectory)")
     p.add_argument("--export-diagrams", action="store_true", help="also refresh the repo's diagrams/ folder")
     p.add_argument("--replay", metavar="STRATEGY[,STRATEGY]",
                    help="after the run, write 3-D replays (HTML) of these strategies' first trial on each test "
                         "trajectory to <out>/replays/")
+    p.add_argument("--check", action="store_true",
+                   help="only resolve and check the config: print it (YAML) and the defaults it runs with, exit 0 "
+                        "(or 2 naming what is wrong); nothing is simulated or written")
     args = p.parse_args(argv)
 
-    overrides, args.set = args.set, []
-    config = config_from_args(args, task=args.task)
-    if args.quick:
-        config.trials = 1
-        config.test_steps = 400
-        config.data.max_steps = 800
-        for params in (config.learning.torque, config.learning.sensor, config.learning.direct):
-            params.n_epochs = 1
-    apply_cli_overrides(config, overrides)
-    if args.strategies:
-        config.strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
-    if args.split:
-        config.split = args.split
-    if args.trials is not None:
-        config.trials = args.trials
-    if args.seed is not None:
-        config.seed = args.seed
-    if args.quick and not config.test_trajectories:
-        from drake_tactile.trajectories import trajectory_names
+    with checking():
+        overrides, args.set = args.set, []
+        config = config_from_args(args, task=args.task)
+        if args.quick:
+            config.trials = 1
+            config.test_steps = 400
+            config.data.max_steps = 800
+            for params in (config.learning.torque, config.learning.sensor, config.learning.direct):
+                params.n_epochs = 1
+        apply_cli_overrides(config, overrides)
+        if args.strategies:
+            config.strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
+        if args.split:
+            config.split = args.split
+        if args.trials is not None:
+            config.trials = args.trials
+        if args.seed is not None:
+            config.seed = args.seed
+        if args.quick and not config.test_trajectories:
+            from drake_tactile.trajectories import trajectory_names
 
-        config.test_trajectories = trajectory_names(config.task, config.trajectory)[-1:]
-    default_out = config.task if config.split == "test" else f"{config.task}_{config.split}"
-    out = Path(args.out) if args.out else REPO / "results" / default_out
-    replay = [s.strip() for s in args.replay.split(",") if s.strip()] if args.replay else []
+            config.test_trajectories = trajectory_names(config.task, config.trajectory)[-1:]
+        config = resolve(config)
+        default_out = config.task if config.split == "test" else f"{config.task}_{config.split}"
+        out = Path(args.out) if args.out else REPO / "results" / default_out
+        if not args.check:
+            check_results_target(out)
+        replay = [s.strip() for s in args.replay.split(",") if s.strip()] if args.replay else []
+        unknown = [s for s in replay if s not in config.strategies]
+        if unknown:
+            raise ValueError(f"--replay {', '.join(unknown)}: not among the strategies run "
+                             f"({', '.join(config.strategies)})")
+    if args.check:
+        print(dump_config(config), end="")
+        print("\n".join(f"# {note}" for note in defaults_applied(config)))
+        return 0
     t0 = time.perf_counter()
-    try:
-        if replay:
-            run = resolve(config).strategies
-            unknown = [s for s in replay if s not in run]
-            if unknown:
-                raise ValueError(f"--replay {', '.join(unknown)}: not among the strategies run ({', '.join(run)})")
-        metrics = run_experiment(config, out, export_diagrams=REPO / "diagrams" if args.export_diagrams else None,
-                                 replay=replay)
-    except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    except OSError as err:
-        print(f"error: cannot write results to {out}: {err.strerror or err}", file=sys.stderr)
-        return 2
+    metrics = run_experiment(config, out, export_diagrams=REPO / "diagrams" if args.export_diagrams else None,
+                             replay=replay)
     print(summary_table(metrics))
     print(f"results in {out} ({time.perf_counter() - t0:.1f} s)")
     failed = [r for r in metrics["trials"] if r.get("status") == "failed"]

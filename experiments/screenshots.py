@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_tactile.cli import run
 from drake_tactile.browser import find_chromium, pixels_unlike, read_png, replay_screenshot, screenshot
 from drake_tactile.config import ExperimentConfig
 from drake_tactile.replay import load_trace, run_config_path, write_replay
@@ -59,6 +60,10 @@ def _shrink(png: Path, max_kb: int) -> None:
 
 
 def main(argv=None) -> int:
+    return run(_main, argv, tool="screenshots")
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="docs", help="folder for the PNGs (default docs/)")
     p.add_argument("--strategy", default="pid_low_gain", help="strategy of the replayed trials (default pid_low_gain)")

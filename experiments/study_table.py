@@ -22,6 +22,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
+from drake_tactile.cli import run  # noqa: E402
 from drake_tactile.strategies import REGISTRY  # noqa: E402
 from drake_tactile.sweep import _csv_text, _mean_sd, _parse_field, _short, read_results_table  # noqa: E402
 
@@ -88,6 +89,10 @@ def study_table(folder, metrics: list[tuple[str, float, str]], only=()) -> str:
 
 
 def main(argv=None) -> int:
+    return run(_main, argv, tool="study_table")
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("folder", help="a sweep folder (experiments/sweep.py --out)")
     p.add_argument("--metric", action="append", required=True, help="NAME[:SCALE[:UNIT]] (repeatable)")

@@ -36,15 +36,19 @@ if __name__ == "__main__":
 import argparse
 import json
 import os
-import signal
 import sys
 import time
 
+from drake_tactile.cli import InputError, checking, run
 from drake_tactile.config import TASKS, ExperimentConfig, apply_cli_overrides, load_config
-from drake_tactile.sweep import UNITS, make_cells, parse_grid, run_sweep, unfinished
+from drake_tactile.sweep import UNITS, check_scheduler, make_cells, parse_grid, run_sweep, unfinished
 
 
 def main(argv=None) -> int:
+    return run(_main, argv, tool="sweep")
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", choices=TASKS, required=True)
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
@@ -65,41 +69,44 @@ def main(argv=None) -> int:
     p.add_argument("--no-progress", action="store_true", help="no progress bar or messages")
     args = p.parse_args(argv)
 
-    config = load_config(args.config, ExperimentConfig) if args.config else ExperimentConfig(trials=1)
-    config.task = args.task
-    if args.trials is not None:
-        config.trials = args.trials
-    apply_cli_overrides(config, args.set)
-    if args.strategies:
-        config.strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
-    if args.scheduler and args.workers is not None:
-        print("error: --workers applies to the LocalCluster only, not to --scheduler", file=sys.stderr)
-        return 2
-    if args.workers is not None and args.workers < 1:
-        print("error: --workers must be >= 1", file=sys.stderr)
-        return 2
-    try:
+    with checking():
+        if args.config:
+            try:
+                config = load_config(args.config, ExperimentConfig)
+            except (FileNotFoundError, ValueError) as err:
+                raise InputError(f"--config: {err}") from None
+        else:
+            config = ExperimentConfig(trials=1)
+        config.task = args.task
+        if args.trials is not None:
+            config.trials = args.trials
+        apply_cli_overrides(config, args.set)
+        if args.strategies:
+            config.strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
+        if args.scheduler and args.workers is not None:
+            raise InputError("--workers applies to the LocalCluster only, not to --scheduler")
+        if args.workers is not None and args.workers < 1:
+            raise InputError(f"--workers must be >= 1, got {args.workers}")
+        if args.seeds < 1:
+            raise InputError(f"--seeds must be >= 1, got {args.seeds}")
         grid = parse_grid(args.grid)
         cells = make_cells(config, grid, args.seeds)
-    except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        if args.scheduler and unfinished(cells, args.out):
+            check_scheduler(args.scheduler)
 
     from dask.distributed import Client, LocalCluster
 
-    def stop(signum, frame):  # SIGTERM stops like Ctrl-C: the cluster is closed, finished cells kept
-        raise KeyboardInterrupt(f"signal {signum}")
-
-    signal.signal(signal.SIGTERM, stop)
     n_done_before = len(cells) - len(unfinished(cells, args.out))
-
     t0 = time.perf_counter()
     cluster = client = None
     try:
         if not unfinished(cells, args.out):  # all done: only the table and plots are rewritten
             pass
         elif args.scheduler:
-            client = Client(args.scheduler)
+            try:
+                client = Client(args.scheduler, timeout="10s")
+            except (OSError, TimeoutError) as err:
+                raise InputError(f"--scheduler {args.scheduler}: no Dask scheduler answered ({err})") from None
         else:
             n = args.workers if args.workers is not None else os.cpu_count() or 1
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)

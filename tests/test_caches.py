@@ -219,17 +219,18 @@ def _inflated_nrf_consistent(path):
     _meta(path).write_text(json.dumps(dict(meta, sha256=hashlib.sha256(path.read_bytes()).hexdigest())))
 
 
-MODEL_CASES = {
-    "truncated": (lambda p: p.write_bytes(p.read_bytes()[: p.stat().st_size // 2]), "content sha256"),
-    "empty": (lambda p: p.write_bytes(b""), "content sha256"),
-    "norm_out x 1e6": (lambda p: _resave(p, norm_out=lambda n: n * 1e6), "content sha256"),
-    "inflated nrf": (lambda p: _resave(p, nrf=lambda n: n * 1000), "content sha256"),
-    "metadata garbage": (lambda p: _meta(p).write_text("[1"), "unreadable"),
-    "metadata missing": (lambda p: _meta(p).unlink(), "unreadable (FileNotFoundError"),
-    "model file missing": (lambda p: p.unlink(), "unreadable (FileNotFoundError"),
-    "metadata without digest": (lambda p: _meta(p).write_text(json.dumps({"train_seconds": 1.0})), "lacks"),
-    "other model, digest matches": (_other_shape_consistent, "model maps 3 -> 2, the map needs 2 -> 2"),
-    "inflated nrf, digest matches": (_inflated_nrf_consistent, "invalid LWPR model file: field 'nrf'"),
+MODEL_CASES = {  # damage, the reason printed, the file it names (the model's or its metadata's)
+    "truncated": (lambda p: p.write_bytes(p.read_bytes()[: p.stat().st_size // 2]), "content sha256", "npz"),
+    "empty": (lambda p: p.write_bytes(b""), "content sha256", "npz"),
+    "norm_out x 1e6": (lambda p: _resave(p, norm_out=lambda n: n * 1e6), "content sha256", "npz"),
+    "inflated nrf": (lambda p: _resave(p, nrf=lambda n: n * 1000), "content sha256", "npz"),
+    "metadata garbage": (lambda p: _meta(p).write_text("[1"), "unreadable", "json"),
+    "metadata empty": (lambda p: _meta(p).write_text(""), "unreadable (JSONDecodeError", "json"),
+    "metadata missing": (lambda p: _meta(p).unlink(), "unreadable (FileNotFoundError", "json"),
+    "model file missing": (lambda p: p.unlink(), "unreadable (FileNotFoundError", "npz"),
+    "metadata without digest": (lambda p: _meta(p).write_text(json.dumps({"train_seconds": 1.0})), "lacks", "json"),
+    "other model, digest matches": (_other_shape_consistent, "model maps 3 -> 2, the map needs 2 -> 2", "npz"),
+    "inflated nrf, digest matches": (_inflated_nrf_consistent, "invalid LWPR model file: field 'nrf'", "npz"),
 }
 
 
@@ -239,12 +240,14 @@ def test_damaged_model_is_reported_once_and_retrained(tmp_path, toy, case, capsy
     first = train_map("toy", X, Y, PARAMS, "k1", model_dir=tmp_path, progress=False)
     (path,) = tmp_path.glob("toy_k1*.npz")
     good = path.read_bytes()
-    damage, reason = MODEL_CASES[case]
+    damage, reason, named = MODEL_CASES[case]
     damage(path)
     capsys.readouterr()
     redo = train_map("toy", X, Y, PARAMS, "k1", model_dir=tmp_path, progress=False)
     err = capsys.readouterr().err.strip().splitlines()
-    assert not redo.cached and len(err) == 1 and str(path) in err[0] and reason in err[0] and "retraining" in err[0]
+    faulty = path if named == "npz" else _meta(path)
+    assert not redo.cached and len(err) == 1 and reason in err[0] and "retraining" in err[0]
+    assert f"{faulty}:" in err[0]  # the message names the damaged file, not its sibling
     np.testing.assert_array_equal(redo.model.predict(X), first.model.predict(X))
     assert LWPR.from_bytes(path.read_bytes()).predict(X).tolist() == LWPR.from_bytes(good).predict(X).tolist()
     again = train_map("toy", X, Y, PARAMS, "k1", model_dir=tmp_path, progress=False)

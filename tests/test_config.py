@@ -16,7 +16,7 @@ def test_apply_override():
     assert cfg.learning.torque_excited_copies == 0 and cfg.data.excitation.freqs_hz == [3, 4]
     with pytest.raises(ValueError, match="no field 'nope'"):
         apply_override(cfg, "learning.nope=1")
-    with pytest.raises(ValueError, match="expected int"):
+    with pytest.raises(ValueError, match="trials: expected an integer"):
         apply_override(cfg, "trials=many")
     with pytest.raises(ValueError, match="key=value"):
         apply_override(cfg, "trials")

@@ -134,7 +134,7 @@ def test_bad_dagger_config_is_a_one_line_error(field, value):
     with pytest.raises(ValueError) as err:
         resolve(c)
     assert f"learning.{field}" in str(err.value) and "\n" not in str(err.value)
-    with pytest.raises(ValueError, match="expected int"):
+    with pytest.raises(ValueError, match=f"learning.{field}: expected an integer"):
         apply_override(ExperimentConfig(), f"learning.{field}=two")
 
 

@@ -63,12 +63,12 @@ def test_cli_exit_code_says_whether_trials_failed(tmp_path):
     (lambda c: setattr(c, "strategies", ["warp"]), "unknown strategy 'warp'"),
     (lambda c: (setattr(c, "task", "dumbbell"), setattr(c, "strategies", ["fixed_mass"])),
      "does not apply to task 'dumbbell'"),
-    (lambda c: _constant_mass(c, -0.01), "negative"),
-    (lambda c: setattr(c.control.kalman, "Q0", 0.0), "Q0 > 0"),
+    (lambda c: _constant_mass(c, -0.01), r"schedule.values\[0\]: must be >= 0"),
+    (lambda c: setattr(c.control.kalman, "Q0", 0.0), "control.kalman.Q0: must be > 0"),
     (lambda c: setattr(c, "test_trajectories", [3.0]), "reach"),
     (lambda c: setattr(c.trajectory, "time_step", 2e-3), "time_step"),
     (lambda c: setattr(c.sensing, "model", "magic"), "sensing.model"),
-    (lambda c: setattr(c.disturbance, "force_N", [1.0, 0.0]), "disturbance"),
+    (lambda c: setattr(c.disturbance, "force_N", [1.0, 0.0]), "disturbance.force_N: expected 3 items"),
 ])
 def test_resolve_rejects_bad_configs_before_any_work(change, message):
     cfg = ExperimentConfig(task="ball")
@@ -86,9 +86,7 @@ def test_config_errors_are_one_line(tmp_path, capsys, content, message):
     path = tmp_path / "m.yaml"
     if content is not None:
         path.write_text(content)
-    with pytest.raises(SystemExit) as exc:
-        run_diagram.main(["--task", "ball", "--config", str(path), "--out", str(tmp_path / "o")])
-    assert exc.value.code == 2
+    assert run_diagram.main(["--task", "ball", "--config", str(path), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err and err.startswith("error: --config:")
 

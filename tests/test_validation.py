@@ -31,7 +31,7 @@ def test_validation_clashes_and_bad_split_are_errors():
         resolve(ExperimentConfig(task="ball", validation_trajectories=[0.95]))
     with pytest.raises(ValueError, match="also training or test"):
         resolve(ExperimentConfig(task="dumbbell", validation_trajectories=[0.45]))
-    with pytest.raises(ValueError, match="unknown split"):
+    with pytest.raises(ValueError, match="split: must be one of test, validation"):
         resolve(ExperimentConfig(task="ball", split="train"))
     # a test set that takes the default validation trajectory needs an explicit one
     with pytest.raises(ValueError, match="validation"):

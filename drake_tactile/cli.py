@@ -1,0 +1,175 @@
+"""The command-line tools' common contract: exit codes, one-line errors, worker processes
+that die with their parent.
+
+Every tool in ``experiments/`` runs its ``main`` through :func:`run`, which turns what
+happened into an exit code (README "Exit codes"):
+
+* 0: done; 1: trials ran and some failed (the tool returns it; the failures are recorded);
+* 2: bad input or environment: one line ``error: ...`` naming the key, file or address
+  (:class:`InputError`, an ``OSError`` with the file it concerns, argparse's usage errors);
+* 130: interrupted (Ctrl-C or SIGTERM): one line, no traceback; what was written is either
+  complete or absent (results folders and cache files are written atomically);
+* 70 (``EX_SOFTWARE``): anything else is a bug: one line with the exception, and the path
+  of a log file holding the whole traceback.
+
+:func:`checking` marks the part of a tool that validates its input: a ``ValueError`` raised
+there is bad input (exit 2); raised later, during the long work, it is a bug. Tools
+validate everything before the long work starts.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import signal
+import sys
+import tempfile
+import threading
+import time
+import traceback
+from pathlib import Path
+
+EXIT_OK, EXIT_FAILED_TRIALS, EXIT_INPUT, EXIT_BUG, EXIT_INTERRUPTED = 0, 1, 2, 70, 130
+
+__all__ = ["InputError", "checking", "run", "one_line", "die_with_parent", "worker_signals", "worker_pool",
+           "EXIT_OK", "EXIT_FAILED_TRIALS", "EXIT_INPUT", "EXIT_BUG", "EXIT_INTERRUPTED"]
+
+
+class InputError(ValueError):
+    """Bad input or environment, reported as one line and exit code 2 by :func:`run`."""
+
+
+def one_line(text) -> str:
+    """``text`` with its lines joined by spaces (messages are one line)."""
+    return " ".join(part.strip() for part in str(text).splitlines() if part.strip())
+
+
+@contextlib.contextmanager
+def checking(what: str = ""):
+    """Within the block, a ``ValueError`` (or ``TypeError`` of a value, or a missing file)
+    is the user's input: it is re-raised as :class:`InputError` (prefixed with ``what``)."""
+    try:
+        yield
+    except InputError:
+        raise
+    except (ValueError, TypeError, FileNotFoundError, NotADirectoryError, IsADirectoryError) as err:
+        text = one_line(err) or type(err).__name__
+        raise InputError(f"{what}: {text}" if what else text) from err
+
+
+def _os_error_line(err: OSError) -> str:
+    what = err.strerror or one_line(err) or type(err).__name__
+    if err.filename is not None:
+        where = os.fsdecode(err.filename)
+        if getattr(err, "filename2", None) is not None:
+            where += f" -> {os.fsdecode(err.filename2)}"
+        return f"{where}: {what}"
+    return one_line(err) or what
+
+
+def _log_dir() -> Path:
+    base = os.environ.get("DRAKE_TACTILE_LOG_DIR")
+    return Path(base) if base else Path(tempfile.gettempdir())
+
+
+def _write_log(tool: str, argv) -> Path | None:
+    text = (f"drake_tactile {tool}, {time.strftime('%Y-%m-%d %H:%M:%S')}, pid {os.getpid()}\n"
+            f"argv: {list(argv) if argv is not None else sys.argv}\n\n{traceback.format_exc()}")
+    for folder in (_log_dir(), Path(tempfile.gettempdir())):
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            fd, path = tempfile.mkstemp(dir=folder, prefix=f"drake_tactile-{tool}-", suffix=".log")
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+            return Path(path)
+        except OSError:
+            continue
+    return None
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def run(main, argv=None, *, tool: str) -> int:
+    """``main(argv)``'s exit code under the contract of this module (docstring)."""
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _raise_interrupt)  # SIGTERM stops like Ctrl-C
+    try:
+        code = main(argv)
+        return EXIT_OK if code is None else int(code)
+    except SystemExit as exc:  # argparse: usage errors (2) and --help (0)
+        if exc.code is None or isinstance(exc.code, int):
+            return exc.code or 0
+        print(exc.code, file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print(f"{tool}: interrupted; nothing half-written was kept", file=sys.stderr, flush=True)
+        return EXIT_INTERRUPTED
+    except InputError as err:
+        print(f"error: {one_line(err)}", file=sys.stderr, flush=True)
+        return EXIT_INPUT
+    except OSError as err:
+        print(f"error: {_os_error_line(err)}", file=sys.stderr, flush=True)
+        return EXIT_INPUT
+    except Exception as err:  # noqa: BLE001 - the contract: a bug is one line and a log
+        log = _write_log(tool, argv)
+        where = f"; traceback in {log}" if log is not None else ""
+        print(f"internal error (a bug): {type(err).__name__}: {one_line(err)}{where}", file=sys.stderr, flush=True)
+        return EXIT_BUG
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+# ----------------------------------------------------------------------------- workers
+
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(sig: int = signal.SIGTERM) -> None:
+    """Ask the kernel to send ``sig`` to this process when its parent dies (Linux
+    ``prctl(PR_SET_PDEATHSIG)``; elsewhere a daemon thread that polls the parent's pid), so
+    a worker does not outlive a killed tool. Call it first thing in a worker process."""
+    parent = os.getppid()
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0) == 0:
+            if os.getppid() != parent:  # the parent died before the call
+                os.kill(os.getpid(), sig)
+            return
+    except (OSError, AttributeError):
+        pass
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os.kill(os.getpid(), sig)
+
+    threading.Thread(target=watch, daemon=True, name="die-with-parent").start()
+
+
+def worker_signals() -> None:
+    """In a worker process of a tool's pool: Ctrl-C goes to the tool, which stops its pool
+    (the worker ignores SIGINT and prints nothing), and the worker dies with its parent."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent()
+
+
+def _pool_worker_init(initializer, initargs) -> None:
+    worker_signals()
+    if initializer is not None:
+        initializer(*initargs)
+
+
+def worker_pool(processes: int, initializer=None, initargs=()):
+    """A ``multiprocessing`` pool of fresh interpreters (``spawn``) whose workers follow
+    :func:`worker_signals` (no traceback of their own on Ctrl-C; they die with the tool),
+    then run ``initializer(*initargs)``. Use it as a context manager: leaving the block
+    terminates the workers, also on Ctrl-C."""
+    import multiprocessing
+
+    return multiprocessing.get_context("spawn").Pool(processes, initializer=_pool_worker_init,
+                                                     initargs=(initializer, initargs))
