@@ -143,10 +143,10 @@ def _set_probe(assignment, *, expect=2, extra=""):
         out = P.scratch / f"out_{hashlib.sha1(assignment.encode()).hexdigest()[:8]}"
         code, err, wall = P.run(f"{P.tool('run_diagram')} {QUICK} {extra} --set '{assignment}' --out {out}")
         ok = one_line_error(code, err) if expect == 2 else (code == expect and "Traceback" not in err)
-        if expect == 2:
-            ok = ok and not out.exists()
+        if expect == 2:  # nothing written, and the line names the key
+            ok = ok and not out.exists() and assignment.split("=")[0] in last_line(err)
         return (f"run_diagram.py --quick ... --set '{assignment}'", code, last_line(err), ok,
-                f"{wall:.0f} s; expected exit {expect}")
+                f"{wall:.0f} s; expected exit {expect}" + (", the key named" if expect == 2 else ""))
     probe.__name__ = f"probe_set_{assignment}"
     return probe
 
@@ -257,16 +257,18 @@ def probe_sigkill_orphans(P: Probes):
     time.sleep(2.0)
     proc.kill()
     proc.wait()
-    t0, alive = time.time(), []
+    t0, alive, first = time.time(), [], None
     while time.time() - t0 < 30:
         ps = subprocess.run(["ps", "-o", "pid,stat", "--no-headers", "-g", str(proc.pid)], capture_output=True,
                             text=True).stdout.split("\n")
         alive = [p for p in ps if p.strip() and p.split()[1][0] != "Z"]
+        first = first if first is not None else alive
         if not alive:
             break
         time.sleep(0.2)
-    return ("SIGKILL of run_diagram during the trials", -9, f"{len(alive)} process(es) left after "
-            f"{time.time() - t0:.1f} s", not alive, "pool workers must stop with the parent")
+    wall = time.time() - t0
+    return ("SIGKILL of run_diagram during the trials", -9, f"{len(alive)} process(es) left after {wall:.1f} s",
+            not alive and wall < 2.0, f"pool workers must stop with the parent (within 2 s); first seen: {first}")
 
 
 def probe_modes(P: Probes):
