@@ -99,6 +99,9 @@ class Claim:
     source: str
     summary: str
     """The claim in a few words (tables)."""
+    strategy: str = "direct"
+    """The direct map a claim about "the direct mapping" is checked on (C5, C6): the paper's
+    ``direct``, or the structured ``direct_structured`` (the same claim asked of our map)."""
 
 
 CLAIMS = (
@@ -127,6 +130,14 @@ CLAIMS = (
           "the direct mapping onto torques with sensors as additional input [...] in principle could cope with "
           "arbitrary changes of the manipulated object (including external forces).", "Sec. 8 (and Sec. 5)",
           "the direct map copes with external forces"),
+    Claim("C5s", "dumbbell",
+          "C5 asked of the structured direct map (ours, beyond the paper): mu_0(theta, theta_dot, theta_ddot) + "
+          "T(theta) (s + r s_dot), the pads' force through the hand's Jacobian.", "Sec. 7.2 (our map)",
+          "the structured direct map tracks better than the dynamics pathway on the dumbbell",
+          strategy="direct_structured"),
+    Claim("C6s", None,
+          "C6 asked of the structured direct map (ours, beyond the paper).", "Sec. 8 (our map)",
+          "the structured direct map copes with external forces", strategy="direct_structured"),
 )
 
 
@@ -307,21 +318,22 @@ def _c5(claim, metrics, trials):
     names = ("direct_better_ratio",)
     ratio = THRESHOLDS["direct_better_ratio"].value
     trajs = _trajectories(trials)
-    direct = _mean_per_traj(trials, "direct", "ee_tracking_rmse_last2000_m")
+    name = claim.strategy
+    direct = _mean_per_traj(trials, name, "ee_tracking_rmse_last2000_m")
     dyn = _mean_per_traj(trials, "dynamics", "ee_tracking_rmse_last2000_m")
-    measured = {"direct_last2000_rmse_m": direct, "dynamics_last2000_rmse_m": dyn}
-    lacking = [s for s, d in (("direct", direct), ("dynamics", dyn)) if any(tr not in d for tr in trajs)]
+    measured = {f"{name}_last2000_rmse_m": direct, "dynamics_last2000_rmse_m": dyn}
+    lacking = [s for s, d in ((name, direct), ("dynamics", dyn)) if any(tr not in d for tr in trajs)]
     if lacking or not trajs:
         return _entry(claim, NOT_MEASURED, f"lacks {', '.join(lacking) or 'trials'} on every line", measured, names)
     ratios = {tr: direct[tr] / dyn[tr] if dyn[tr] > 0 else None for tr in trajs}
-    measured["direct_over_dynamics"] = ratios
+    measured[f"{name}_over_dynamics"] = ratios
     bad = [f"{tr} ({direct[tr] * 1e3:.2f} vs {dyn[tr] * 1e3:.2f} mm)" for tr in trajs
            if ratios[tr] is None or not ratios[tr] < ratio]
     if bad:
-        return _entry(claim, FAIL, "the direct map does not track better than dynamics over the last 2000 steps on "
+        return _entry(claim, FAIL, f"{name} does not track better than dynamics over the last 2000 steps on "
                       + ", ".join(bad), measured, names)
     listed = ", ".join(f"{ratios[tr]:.2f}" for tr in trajs)
-    return _entry(claim, PASS, "the direct map tracks better than dynamics over the last 2000 steps on every line "
+    return _entry(claim, PASS, f"{name} tracks better than dynamics over the last 2000 steps on every line "
                   f"(ratios {listed})", measured, names)
 
 
@@ -349,25 +361,26 @@ def _c6(claim, metrics, trials_all):
     for (tr, dj), by in sorted(groups.items()):
         row = {"trajectory": tr, "disturbance": labels[(tr, dj)],
                **{f"{s}_push_rmse_m": float(np.mean(v)) for s, v in sorted(by.items())}}
-        if "direct" in by and "oracle" in by:
+        name = claim.strategy
+        if name in by and "oracle" in by:
             o = float(np.mean(by["oracle"]))
-            row["direct_over_oracle"] = float(np.mean(by["direct"])) / o if o > 0 else None
-            if row["direct_over_oracle"] is None or not row["direct_over_oracle"] <= ratio:
-                bad.append(f"{_push_label(tr, labels[(tr, dj)])} (ratio {row['direct_over_oracle']:.2f})")
+            row[f"{name}_over_oracle"] = float(np.mean(by[name])) / o if o > 0 else None
+            if row[f"{name}_over_oracle"] is None or not row[f"{name}_over_oracle"] <= ratio:
+                bad.append(f"{_push_label(tr, labels[(tr, dj)])} (ratio {row[f'{name}_over_oracle']:.2f})")
         else:
             lacking.append(_push_label(tr, labels[(tr, dj)]))
         measured.append(row)
     if lacking:
-        return _entry(claim, NOT_MEASURED, "push runs without both direct and oracle: " + "; ".join(lacking),
+        return _entry(claim, NOT_MEASURED, f"push runs without both {name} and oracle: " + "; ".join(lacking),
                       {"pushes": measured}, names)
     if bad:
-        return _entry(claim, FAIL, "the direct map's push error is not below half the oracle's on " + "; ".join(bad),
+        return _entry(claim, FAIL, f"{name}'s push error is not below half the oracle's on " + "; ".join(bad),
                       {"pushes": measured}, names)
-    return _entry(claim, PASS, f"on every push the direct map's error is at most {ratio:g}x the oracle's",
+    return _entry(claim, PASS, f"on every push {name}'s error is at most {ratio:g}x the oracle's",
                   {"pushes": measured}, names)
 
 
-_EVALUATORS = {"C1": _c1, "C2": _c2, "C3": _c3, "C4": _c4, "C5": _c5}
+_EVALUATORS = {"C1": _c1, "C2": _c2, "C3": _c3, "C4": _c4, "C5": _c5, "C5s": _c5}
 
 
 def evaluate_claims(metrics: dict) -> dict:
@@ -382,7 +395,7 @@ def evaluate_claims(metrics: dict) -> dict:
     for claim in CLAIMS:
         if claim.task is not None and claim.task != task:
             entries.append(_entry(claim, NOT_APPLICABLE, f"a claim about the {claim.task} task"))
-        elif claim.id == "C6":
+        elif claim.id in ("C6", "C6s"):
             entries.append(_c6(claim, metrics, metrics["trials"]))
         else:
             trials = undisturbed
@@ -390,6 +403,29 @@ def evaluate_claims(metrics: dict) -> dict:
                            _entry(claim, NOT_MEASURED, "no undisturbed trials in this run"))
     return {"task": task, "split": metrics.get("split", "test"), "config_hash": metrics.get("config_hash"),
             "claims": entries}
+
+
+C2_REPLICATES = Claim("C2r", "ball", CLAIMS[1].text, "Sec. 7.1 (over training replicates)",
+                      "the tactile pathway varies less between training replicates")
+"""C2 asked over independent training replicates (runs with other seeds: new data, new maps)
+rather than over the test-noise draws of one training."""
+
+
+def c2_over_replicates(runs: list[dict]) -> dict:
+    """C2 over training replicates: ``runs`` are ball runs' metrics that differ in their seed
+    (each its own training); each run's mean mass nMSE per (pathway, eight) is one sample, and
+    the relative spread of those samples is compared as C2 compares trials'."""
+    if any(m.get("task") != "ball" for m in runs):
+        raise ValueError("C2 over replicates needs ball runs")
+    samples = []
+    for i, m in enumerate(runs):
+        for s in ("dynamics", "tactile"):
+            for tr, vals in _values(_undisturbed(m), s, "mass_nmse").items():
+                if vals:
+                    samples.append({"strategy": s, "trajectory": float(tr), "trial": i, "mass_nmse": float(np.mean(vals))})
+    entry = _c2(C2_REPLICATES, {}, samples)
+    entry["measured"]["replicates"] = len(runs)
+    return entry
 
 
 def pushed_trials(cells: list[dict]) -> list[dict]:

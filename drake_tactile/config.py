@@ -757,7 +757,7 @@ class LwprParams:
 
 
 EXCITED_COPIES = {"torque": {"ball": 2, "dumbbell": 4}, "sensor": {"ball": 2, "dumbbell": 4},
-                  "direct": {"ball": 1, "dumbbell": 0}}
+                  "direct": {"ball": 1, "dumbbell": 0}, "direct_structured": {"ball": 0, "dumbbell": 0}}
 """Excited copies per training trajectory (per labelled mass or context) of each map, per
 task, chosen on the task's validation trajectory (``split: validation``; torque and sensor
 maps among 0, 1, 2, 4, the direct map among 0, 1, 2 (ball) and 0, 1 (dumbbell); README
@@ -771,7 +771,8 @@ class LearningConfig:
         "m1": NONNEGATIVE, "m2": Rule(low=0.0, open=True, sentinel=-1.0),
         "direct_masses": Rule(low=0.0, min_length=1),
         "torque_excited_copies": Rule(low=0, sentinel=-1), "sensor_excited_copies": Rule(low=0, sentinel=-1),
-        "direct_excited_copies": Rule(low=0, sentinel=-1), "direct_dagger_rounds": NONNEGATIVE,
+        "direct_excited_copies": Rule(low=0, sentinel=-1), "direct_structured_excited_copies": Rule(low=0, sentinel=-1),
+        "direct_structured_rate_cutoff_hz": Rule(low=0.0, high=500.0), "direct_dagger_rounds": NONNEGATIVE,
         "direct_dagger_trials": Rule(low=1)}
     """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
 
@@ -785,6 +786,10 @@ class LearningConfig:
     torque: LwprParams = field(default_factory=lambda: LwprParams(init_D_acc=30.0, n_epochs=10))
     sensor: LwprParams = field(default_factory=lambda: LwprParams(init_D_acc=30.0, n_epochs=10))
     direct: LwprParams = field(default_factory=LwprParams)
+    direct_structured: LwprParams = field(default_factory=lambda: LwprParams(init_D=30.0, init_D_acc=30.0, n_epochs=3))
+    """The learned part mu_0 of the structured direct map (x -> tau - T(q) s;
+    drake_tactile/structured_direct.py); init_D and n_epochs chosen on the validation
+    trajectories (README "Defaults")."""
     torque_excited_copies: int = -1
     """Excited copies (DataConfig.excitation) of each training trajectory added to the
     torque maps' data, per labelled mass; 0 = the paper's data alone (2 PID-tracked
@@ -795,6 +800,14 @@ class LearningConfig:
     """Likewise for the sensor maps."""
     direct_excited_copies: int = -1
     """Likewise for the direct map (per unlabelled context; 0 = the paper's data)."""
+    direct_structured_excited_copies: int = -1
+    """Likewise for the structured direct map's learned part (per unlabelled context)."""
+    direct_structured_pad_damping: bool = True
+    """The structured direct map's tactile term includes the pads' damping force
+    (kappa s + d s_dot per pad); false: the springs alone (kappa s)."""
+    direct_structured_rate_cutoff_hz: float = 0.0
+    """Cutoff [Hz] of a first-order low-pass on the readings' backward difference s_dot (the
+    same filter on the training data and in the loop); 0: none."""
     direct_dagger_rounds: int = 0
     """DAgger-style aggregation rounds of the direct map (drake_tactile/dagger.py): each
     round runs the ``direct`` strategy's closed loop with the previous round's map on the
@@ -805,20 +818,21 @@ class LearningConfig:
     """Closed-loop trials per training trajectory and DAgger round (each its own seed)."""
 
     def excited_copies(self, kind: str) -> int:
-        n = {"torque": self.torque_excited_copies, "sensor": self.sensor_excited_copies,
-             "direct": self.direct_excited_copies}[kind]
+        n = getattr(self, f"{kind}_excited_copies")
         if n < 0:
             raise ValueError(f"learning.{kind}_excited_copies must be >= 0 (or -1 for the task's default, "
                              f"filled in by experiment.resolve), got {n}")
         return int(n)
 
-    def with_task_defaults(self, task: str) -> "LearningConfig":
-        """A copy with the -1 (task default) excited-copy counts filled in."""
+    def with_task_defaults(self, task: str, protocol: str = "project") -> "LearningConfig":
+        """A copy with the -1 (default) excited-copy counts filled in: the task's validated
+        defaults (:data:`EXCITED_COPIES`) under the project's protocol, 0 (the paper's data
+        alone) under the paper's."""
         out = dataclasses.replace(self)
         for kind, per_task in EXCITED_COPIES.items():
             name = f"{kind}_excited_copies"
             if getattr(out, name) == -1:
-                setattr(out, name, per_task[task])
+                setattr(out, name, per_task[task] if protocol == "project" else 0)
         return out
 
     def m2_for(self, task: str) -> float:
@@ -868,7 +882,8 @@ class ExperimentConfig:
     RULES: ClassVar[dict] = {
         "task": Rule(choices=TASKS), "trials": Rule(low=1), "seed": NONNEGATIVE,
         "test_trajectories": FINITE, "training_trajectories": FINITE, "validation_trajectories": FINITE,
-        "split": Rule(choices=("test", "validation")), "test_steps": NONNEGATIVE}
+        "split": Rule(choices=("test", "validation")), "protocol": Rule(choices=("project", "paper")),
+        "test_steps": NONNEGATIVE}
     """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
 
 
@@ -895,6 +910,11 @@ class ExperimentConfig:
     split: str = "test"
     """Which trajectories the trials run on: ``test`` (test_trajectories) or ``validation``
     (validation_trajectories)."""
+    protocol: str = "project"
+    """How the learned maps' training data are made where their ``*_excited_copies`` are left
+    at -1: ``project`` (the defaults chosen on validation, :data:`EXCITED_COPIES`) or
+    ``paper`` (the paper's protocol: PID data on the two extremal trajectories alone, no
+    excited copies). Explicit counts win in either."""
     test_steps: int = 0
     """If > 0, run only this many steps of each test trial (--quick)."""
     scene: SceneConfig = field(default_factory=SceneConfig)

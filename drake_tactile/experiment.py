@@ -41,7 +41,7 @@ from drake_tactile.cli import die_with_parent, worker_pool
 from drake_tactile.config import ConfigError, ExperimentConfig, SceneConfig, check_config, config_hash, dump_config
 from drake_tactile.data import CollectionConfigs, collect, load_dataset
 from drake_tactile.learning import (direct_model_path, evaluate_map, train_direct, train_direct_part,
-                                    train_linear_in_mass)
+                                    structured_labels, train_direct_structured, train_linear_in_mass)
 from drake_tactile.metrics import TAIL, mass_var_floor, push_metrics, trial_metrics
 from drake_tactile.page import write_index
 from drake_tactile.progress import Progress, report, shared_progress
@@ -76,7 +76,7 @@ def resolve(config: ExperimentConfig) -> ExperimentConfig:
     check_config(c)
     check_task(c.task)
     c.scene = dataclasses.replace(c.scene, task=c.task)
-    c.learning = c.learning.with_task_defaults(c.task)
+    c.learning = c.learning.with_task_defaults(c.task, c.protocol)
     if not c.strategies:
         c.strategies = strategies_for(c.task)
     if len(set(c.strategies)) != len(c.strategies):
@@ -145,7 +145,7 @@ def defaults_applied(config: ExperimentConfig) -> list[str]:
                      + (f" to {config.schedule.end:g}" if config.schedule.kind == "linear" else ""))
     notes.append(f"learning.m2 = {config.learning.m2_for(task):g}" + (" (task default)" if config.learning.m2 == -1
                                                                      else ""))
-    for kind in ("torque", "sensor", "direct"):
+    for kind in ("torque", "sensor", "direct", "direct_structured"):
         notes.append(f"learning.{kind}_excited_copies = {config.learning.excited_copies(kind)}")
     notes.append(f"control.feedback_fraction = {config.control.feedback_fraction_for(task):g}"
                  + (" (task default)" if config.control.feedback_fraction == -1 else ""))
@@ -245,7 +245,7 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
     # The validation trajectories' PID data at every mass a wanted map has, recorded at once
     # (in parallel) before the maps are evaluated on them.
     val_masses = sorted(({m1, m2} if wanted & {"torque", "sensor"} else set())
-                        | (set(config.learning.direct_masses) if "direct" in wanted else set()))
+                        | (set(config.learning.direct_masses) if wanted & {"direct", "direct_structured"} else set()))
     if val_masses:
         collect(config.task, val_masses, config.validation_trajectories, cc, progress=progress)
     # An untrained direct map is fitted in two processes (its data recorded first): a second
@@ -277,6 +277,14 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
                 for m, tm in zip((m1, m2), maps):
                     record(f"{kind}_m{m:g}", tm, [m],
                            lambda d, i, target=target: (d.x(i), d.contexts[i][target]))
+        if "direct_structured" in wanted:
+            ds = dataset(config.learning.direct_masses, "direct_structured")
+            models.direct_structured, tm = train_direct_structured(
+                ds, config.learning.direct_structured, config.scene,
+                pad_damping=config.learning.direct_structured_pad_damping,
+                rate_cutoff_hz=config.learning.direct_structured_rate_cutoff_hz, progress=progress)
+            record("direct_structured", tm, config.learning.direct_masses,
+                   lambda d, i: (d.x(i), structured_labels(models.direct_structured, d, i)))
         if "direct" in wanted:
             base = dataset(config.learning.direct_masses, "direct")
             rounds = config.learning.direct_dagger_rounds

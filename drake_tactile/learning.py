@@ -357,3 +357,35 @@ def train_direct(dataset: Dataset, params: LwprParams, model_dir: Path = DEFAULT
                 model.join_outputs([(mine, here), (helper_columns, other)])
             path.unlink(missing_ok=True)
     return _train_map("direct", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain, fit)
+
+
+def structured_labels(model, dataset: Dataset, i: int) -> np.ndarray:
+    """The structured direct map's training targets of context ``i`` of ``dataset``."""
+    c = dataset.contexts[i]
+    return model.labels(dataset.x(i), c["s"], model.reading_rates(c["s"], c["t"]), c["tau"])
+
+
+def train_direct_structured(dataset: Dataset, params: LwprParams, scene_config, pad_damping: bool = True,
+                            rate_cutoff_hz: float = 0.0, model_dir: Path = DEFAULT_MODEL_DIR, progress: bool = True):
+    """The structured direct map (drake_tactile/structured_direct.py) on all contexts of
+    ``dataset``, unlabelled: its learned part mu_0 x -> tau - T(q) s, the paper's split per
+    context. Returns (:class:`~drake_tactile.structured_direct.StructuredDirectModel`,
+    :class:`TrainedMap` of mu_0; its held-out error is the whole map's torque error, as
+    tau - (mu_0 + T s) = labels - mu_0)."""
+    from drake_tactile.structured_direct import StructuredDirectModel
+
+    model = StructuredDirectModel(None, scene_config, pad_damping=pad_damping, rate_cutoff_hz=rate_cutoff_hz)
+    halves = []
+    for i in range(len(dataset.masses)):
+        x = dataset.x(i)
+        halves.append(split_alternate({"X": x, "Y": structured_labels(model, dataset, i)}))
+    X_train, Y_train = (np.vstack([h[0][k] for h in halves]) for k in ("X", "Y"))
+    X_test, Y_test = (np.vstack([h[1][k] for h in halves]) for k in ("X", "Y"))
+    plain = np.concatenate([np.asarray(dataset.plain[i], dtype=bool)[1::2] for i in range(len(dataset.masses))]) \
+        if dataset.copies else None
+    # The key: the data, the parameters and what T depends on (the pads and the arm's kinematics).
+    key = _key("direct_structured", dataset.file_digests(), params,
+               extra=f"T: {dump_config(dataclasses.replace(scene_config, initial_mass=0.0))}; r: {model.rate_weight!r}; a: {model.rate_pole!r}")
+    tm = _train_map("direct_structured", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain)
+    model.arm = tm.model
+    return model, tm

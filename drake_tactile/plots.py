@@ -49,3 +49,57 @@ def plot_sensor_projection(paths, out) -> Path:
     fig.savefig(out, dpi=130)
     plt.close(fig)
     return out
+
+
+def plot_loop_gain(data: dict, out, title: str = "") -> Path:
+    """The loop analysis of one trial (drake_tactile.loop_gain.analyse_trial's arrays):
+    top, the torque jitter |tau_k - (tau_{k-1} + tau_{k+1}) / 2| per joint (trailing 50-step
+    RMS); middle, the closed loop's sample-rate radius and the largest real eigenvalue of the
+    Nyquist loop gain with the learned and with the physical d tau / d s (chatter at 1);
+    bottom, |d tau / d s| learned over physical. Writes a PNG; returns its path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from drake_tactile.figures import trailing_rms
+    from drake_tactile.loop_gain import torque_jitter
+
+    t, dt = data["t"], float(data["t"][1] - data["t"][0])
+    jit = torque_jitter(data["tau"])
+    tk = data["step"] * dt
+    learned = "nyquist_learned" in data
+    fig, axes = plt.subplots(3 if learned else 2, 1, figsize=(7.5, 7.5 if learned else 5.5), sharex=True)
+    for j in range(jit.shape[1]):
+        axes[0].semilogy(t[1:-1], np.maximum(trailing_rms(jit[:, j], 50), 1e-9), lw=0.9, label=f"joint {j + 1}")
+    axes[0].set_ylabel("torque jitter [N m]\n(50-step RMS)")
+    axes[0].legend(fontsize=7, ncol=3)
+    ax = axes[1]
+    ax.plot(tk, data["sample_rate_radius"], "k.-", lw=0.8, ms=3, label="closed loop: largest |lambda|, Re < 0")
+    if learned:
+        ax.plot(tk, data["nyquist_learned"], "C3.-", lw=0.8, ms=3, label="loop gain at Nyquist, learned d tau/d s")
+    ax.plot(tk, data["nyquist_physical"], "C2.-", lw=0.8, ms=3, label="loop gain at Nyquist, physical d tau/d s")
+    ax.axhline(1.0, color="0.5", ls=":", lw=0.8)
+    ax.set_yscale("symlog", linthresh=1e-2)
+    ax.set_ylabel("gain")
+    ax.legend(fontsize=7)
+    if learned:
+        axes[2].semilogy(tk, np.maximum(data["sensitivity_ratio"], 1e-4), "C0.-", lw=0.8, ms=3,
+                         label="|d tau/d s| learned / physical")
+        if "support" in data:
+            axes[2].semilogy(tk, np.maximum(data["support"], 1e-4), "C1.-", lw=0.8, ms=3,
+                             label="support: largest RF activation (min over outputs)")
+            axes[2].axhline(1e-3, color="C1", ls=":", lw=0.8)
+        axes[2].axhline(1.0, color="0.5", ls=":", lw=0.8)
+        axes[2].set_ylim(5e-5, 20)
+        axes[2].legend(fontsize=7)
+        axes[2].set_ylabel("ratio / activation")
+    axes[-1].set_xlabel("t [s]")
+    if title:
+        axes[0].set_title(title, fontsize=9)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

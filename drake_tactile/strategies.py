@@ -20,6 +20,8 @@ dynamics       TorqueMap at x_d with m_hat; m_hat from a KalmanMassEstimator fed
 tactile        TorqueMap at x_d with m_hat; m_hat from a KalmanMassEstimator fed the
                pad readings and the sensor model at the measured sample (eqs. 14, 10-11)
 direct         DirectMap (x_d, s) -> tau, no inference (sec. 5)
+direct_struc.  mu_0(x_d) + T(q_d) s: a learned arm part and the pads' spring forces through
+               the hand's Jacobian (beyond the paper; structured_direct.py), no inference
 oracle         OracleFeedforward: Drake's inverse dynamics with the true object
 inertial       Drake's inverse dynamics of the arm with a payload pi_hat at x_d; pi_hat (10
                inertial parameters, log-Cholesky, always physically consistent) from an
@@ -64,6 +66,7 @@ from drake_tactile.systems.inertial_estimator import DEFAULT_THETA_STD, Inertial
 from drake_tactile.systems.kalman import KalmanMassEstimator
 from drake_tactile.systems.linearized_kalman import make_linearized_kalman, set_initial_linearized
 from drake_tactile.systems.oracle import OracleFeedforward
+from drake_tactile.systems.structured_direct_map import make_planned_structured_direct, reset_rate_filter
 from drake_tactile.systems.tactile_mass import TactilePhysicsMassEstimator
 from drake_tactile.systems.torque_map import make_planned_torque_map
 from drake_tactile.tactile_physics import TactilePhysics
@@ -80,6 +83,8 @@ class Models:
     """s(x) at m1, m2 -> s0, phi (tactile)."""
     direct: object | None = None
     """LWPR (x, s) -> tau (direct)."""
+    direct_structured: object | None = None
+    """StructuredDirectModel mu_0(x) + T(q) s (direct_structured)."""
 
 
 @dataclass
@@ -126,18 +131,22 @@ class StrategySpec:
     cost_hint: float = 1.0
     """Roughly its test trial's time a step [ms] (``benchmarks/step_cost.py``, plant
     included); only orders the trials, longest first (:func:`drake_tactile.experiment.combos`)."""
+    sensitivity: Callable | None = None
+    """For a feed-forward that reads the pads: ``sensitivity(models)`` -> ``f(k, x_d, s)`` ->
+    (its d tau_ff / d s (n_joints x n_pads) at step k, the learned map's support there: the
+    largest receptive-field activation per output, or None) (drake_tactile/loop_gain.py)."""
 
 
 REGISTRY: dict[str, StrategySpec] = {}
 
 
 def strategy(name: str, *, tasks=TASKS, needs=(), estimates_mass=False, integral=False, label=None,
-             color="k", linestyle="-", cost_hint=1.0):
+             color="k", linestyle="-", cost_hint=1.0, sensitivity=None):
     """Registers ``add_<name>(builder, station, ctx) -> StrategyParts`` under ``name``."""
 
     def register(add):
         REGISTRY[name] = StrategySpec(name, add, tuple(tasks), tuple(needs), estimates_mass, integral,
-                                      label or name, color, linestyle, float(cost_hint))
+                                      label or name, color, linestyle, float(cost_hint), sensitivity)
         return add
 
     return register
@@ -228,13 +237,51 @@ def add_tactile(builder, station, ctx):
     return _add_kalman_pathway(builder, station, ctx, ctx.models.sensor, station.GetOutputPort("tactile.s"))
 
 
-@strategy("direct", needs=("direct",), label="direct", color="tab:purple", cost_hint=0.25)
+def _direct_sensitivity(models):
+    n_x = 9
+
+    def sensitivity(k, x_d, s):
+        z = np.concatenate([x_d, s])
+        return models.direct.predict_J(z)[1][:, n_x:], models.direct.activation(z)
+
+    return sensitivity
+
+
+@strategy("direct", needs=("direct",), label="direct", color="tab:purple", cost_hint=0.25,
+          sensitivity=_direct_sensitivity)
 def add_direct(builder, station, ctx):
     dmap = builder.AddNamedSystem("direct_map", DirectMap(ctx.models.direct, n_x=3 * station.n_joints,
                                                           n_s=len(station.scene.pad_joints)))
     builder.Connect(ctx.desired, dmap.x_port)
     builder.Connect(station.GetOutputPort("tactile.s"), dmap.s_port)
     return StrategyParts(dmap.tau_port)
+
+
+def _structured_sensitivity(models):
+    model = models.direct_structured
+
+    def sensitivity(k, x_d, s):
+        # d tau / d s_k through both terms: s_k and the backward difference (s_k - s_{k-1}) / dt
+        dt, a = model.scene_config.time_step, model.rate_pole
+        return model.tactile_matrix(x_d[:3]) * (1.0 + model.rate_weight * (1 - a) / dt), model.arm.activation(x_d)
+
+    return sensitivity
+
+
+@strategy("direct_structured", needs=("direct_structured",), label="direct, structured", color="tab:pink",
+          linestyle="--", cost_hint=0.12, sensitivity=_structured_sensitivity)
+def add_direct_structured(builder, station, ctx):
+    """mu_0(x_d) + T(q_d) s: the learned arm part and the pads' force through J_G^T, along the
+    plan in C++ (drake_tactile/structured_direct.py)."""
+    ff = builder.AddNamedSystem("structured_direct_map", make_planned_structured_direct(
+        ctx.models.direct_structured, ctx.x_desired, ctx.config.scene.time_step))
+    s_port = station.GetOutputPort("tactile.s")
+    builder.Connect(s_port, ff.GetInputPort("s"))
+
+    def reset(root_context, config):
+        reset_rate_filter(ff, root_context, s_port.Eval(station.system.GetMyContextFromRoot(root_context)))
+
+    return StrategyParts(ff.GetOutputPort("tau"), reset=reset)
 
 
 @strategy("oracle", label="oracle (exact ID)", color="tab:red", linestyle=":", cost_hint=0.21)

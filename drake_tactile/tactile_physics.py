@@ -140,6 +140,17 @@ class TactilePhysics:
                                               self.N, self._r_pads_G, b, c)
         return b, c, R_WG
 
+    def spring_torque(self, q) -> np.ndarray:
+        """T(q) (3, 5): the arm torque per metre of each reading that balances the pads'
+        spring forces on the hand at arm configuration ``q`` (:func:`spring_torque_matrix`)."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (3,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"q must be 3 finite joint angles, got {q!r}")
+        qv = self._qv0.copy()
+        qv[self._arm_q] = q
+        self.plant.SetPositionsAndVelocities(self._ctx, qv)
+        return spring_torque_matrix(self.scene, self._ctx)
+
     def pad_forces(self, s, c) -> np.ndarray:
         """f (5) [N] of eq. (1) from the readings ``s`` and the pads' (a_i - g) . n_i ``c``."""
         s = np.asarray(s, dtype=float)
@@ -162,6 +173,25 @@ class TactilePhysics:
         """(y, h, F_G, b_G, R_WG): y = L^-1 F = m h + noise with unit covariance."""
         F, b, R = self.net_force(x, s)
         return self.L_inv @ F, self.L_inv @ b, F, b, R
+
+
+def spring_torque_matrix(scene, plant_context) -> np.ndarray:
+    """T = -kappa J_G^T R_WG N^T (n_arm, n_pads) at the configuration in ``plant_context``.
+
+    Pad i's spring pushes the hand with kappa s_i along R_WG n_i (s_i < 0 when the pad is
+    pushed back: the reaction of the force -kappa s_i n_i it exerts on its pad), on a line
+    through the grasp centre G, at which every pad axis points; the arm joints balance it
+    with the torque -J_G^T kappa R_WG N^T s, J_G the translational Jacobian of G on the arm
+    joints. So T s is the arm torque that the pads' springs ask for at readings s, the
+    slope d tau / d s of an exact inverse-dynamics model (measured on the training data
+    across mass contexts: README "The direct map in closed loop")."""
+    plant = scene.plant
+    arm_v = [j.velocity_start() for j in scene.arm_joints]
+    G = scene.grasp_frame
+    Jg = plant.CalcJacobianTranslationalVelocity(plant_context, JacobianWrtVariable.kV, G, _ZERO3,
+                                                 plant.world_frame(), plant.world_frame())[:, arm_v]
+    R = G.CalcPoseInWorld(plant_context).rotation().matrix()
+    return -scene.config.pad_stiffness * Jg.T @ (R @ scene.pad_axes_G.T)
 
 
 def external_force_identifiable(b_W, tol: float = 1e-9) -> dict:

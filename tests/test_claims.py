@@ -37,7 +37,7 @@ def _ball(dyn=(1e-3, 1.2e-3, 1.1e-3), tac=(1e-4, 1.01e-4, 1.02e-4), est_rmse=2e-
 
 
 def _dumbbell(first=1e-3, last=0.5, direct_last=(1e-4, 1e-4, 1e-4), dyn_last=(5e-4, 1.2e-4, 4e-4),
-              strategies=("dynamics", "tactile", "direct")):
+              strategies=("dynamics", "tactile", "direct"), structured_last=(1e-5, 2e-5, 3e-5)):
     trials = []
     for i, tr in enumerate(LINES):
         for s in ("dynamics", "tactile"):
@@ -46,6 +46,8 @@ def _dumbbell(first=1e-3, last=0.5, direct_last=(1e-4, 1e-4, 1e-4), dyn_last=(5e
                                      ee_tracking_rmse_last2000_m=dyn_last[i]))
         if "direct" in strategies:
             trials.append(_trial("direct", tr, ee_tracking_rmse_last2000_m=direct_last[i]))
+        if "direct_structured" in strategies:
+            trials.append(_trial("direct_structured", tr, ee_tracking_rmse_last2000_m=structured_last[i]))
     return {"task": "dumbbell", "trials": trials}
 
 
@@ -60,7 +62,7 @@ def _claim(metrics, cid):
 def test_ball_passing_run():
     v = _verdicts(_ball())
     assert v == {"C1": "pass", "C2": "pass", "C3": "pass", "C4": "not applicable", "C5": "not applicable",
-                 "C6": "not measured"}
+                 "C6": "not measured", "C5s": "not applicable", "C6s": "not measured"}
 
 
 def test_c1_fails_on_one_inaccurate_trial_and_needs_both_pathways():
@@ -92,7 +94,7 @@ def test_c3_tracking_pid_and_wrong_mass():
 def test_dumbbell_passing_run():
     v = _verdicts(_dumbbell())
     assert v == {"C1": "not applicable", "C2": "not applicable", "C3": "not applicable", "C4": "pass",
-                 "C5": "pass", "C6": "not measured"}
+                 "C5": "pass", "C6": "not measured", "C5s": "not measured", "C6s": "not measured"}
 
 
 def test_c4_late_failure():
@@ -111,6 +113,17 @@ def test_c5_direct_against_dynamics():
     assert e["verdict"] == "fail"
     assert e["measured"]["direct_over_dynamics"]["0.65"] == pytest.approx(1.2 / 0.43)
     assert _verdicts(_dumbbell(strategies=("dynamics", "tactile")))["C5"] == "not measured"
+
+
+def test_c5s_asks_the_same_of_the_structured_map():
+    run = _dumbbell(direct_last=(7.7e-3, 16e-3, 1.2e-3), strategies=("dynamics", "tactile", "direct",
+                                                                        "direct_structured"))
+    v = _verdicts(run)
+    assert v["C5"] == "fail" and v["C5s"] == "pass"
+    e = _claim(run, "C5s")
+    assert e["measured"]["direct_structured_over_dynamics"]["0.55"] == pytest.approx(2e-5 / 1.2e-4)
+    worse = _dumbbell(structured_last=(1e-5, 2e-4, 3e-5), strategies=("dynamics", "direct_structured"))
+    assert _claim(worse, "C5s")["verdict"] == "fail" and "0.55" in _claim(worse, "C5s")["reason"]
 
 
 def _pushed(metrics, direct_push, oracle_push, strategies=("direct", "oracle")):

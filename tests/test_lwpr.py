@@ -568,3 +568,29 @@ def test_outputs_fitted_apart_and_joined_equal_the_joint_fit():
     other = LWPR(**dict(full.get_params(), w_gen=0.2)).output_model([1]).fit(X, Y[:, [1]])
     with pytest.raises(ValueError, match="parameters"):
         LWPR(**full.get_params()).join_outputs([parts[0], ([1], other)])
+
+
+# ----------------------------------------------------------------------------- support
+@pytest.mark.parametrize("diag_only", [True, False])
+def test_activation_is_the_largest_trustworthy_field_weight(diag_only):
+    """activation(X) against each field's Gaussian weight exp(-1/2 (x/n - c)' D (x/n - c))
+    from get_rf, and the prediction's fall-back where no field is above the cutoff."""
+    rng = np.random.default_rng(4)
+    X = rng.uniform(-1, 1, size=(400, 2))
+    y = np.sin(2 * X[:, 0]) * X[:, 1]
+    m = LWPR(init_D=25.0, diag_only=diag_only, norm_in=[2.0, 2.0], n_epochs=2, random_state=0).fit(X, y)
+    Q = np.vstack([rng.uniform(-1, 1, size=(20, 2)), [[9.0, 9.0]]])
+    w = m.activation(Q)
+    assert w.shape == (21, 1)
+    for q, wq in zip(Q, w[:, 0]):
+        by_hand = 0.0
+        for k in range(m.n_receptive_fields_[0]):
+            rf = m.get_rf(0, k)
+            if rf["trustworthy"]:
+                d = q / 2.0 - rf["c"]
+                by_hand = max(by_hand, math.exp(-0.5 * d @ rf["D"] @ d))
+        assert wq == pytest.approx(by_hand, rel=1e-12, abs=1e-300)
+    assert w[-1, 0] < m.cutoff  # far outside: no field supports it ...
+    _, conf = m.predict(Q[-1], return_conf=True)
+    assert np.atleast_1d(conf)[0] >= 1e19  # ... and the prediction says so
+    assert m.activation(Q[0]).shape == (1,)

@@ -578,6 +578,38 @@ class LWPR:
             Y, J = Y[..., 0], J[..., 0, :]
         return Y, J
 
+    def activation(self, X):
+        """The largest activation w of a trustworthy receptive field at each sample, per
+        output: (n, M) [a single 1-D sample gives (M,)]; the prediction ignores fields below
+        ``cutoff``, so a value below it means no field supports the query (the prediction
+        falls back to 0 with confidence 1e20 norm_out). How far a query is from the training
+        data, in the model's own metric."""
+        self._check_fitted()
+        X, single = self._check_X(X, allow_1d=True)
+        self._check_nfeatures(X)
+        Xn = X / self._norm_in
+        out = np.zeros((X.shape[0], self.n_outputs_))
+        for m in range(self.n_outputs_):
+            nk = int(self._nrf[m])
+            trust = self._I[m, :nk, K.TRUST] != 0
+            if nk == 0 or not trust.any():
+                continue
+            c = self._A[m, K.AC, :, :nk][:, trust]
+            d = Xn[:, :, None] - c[None]
+            if self._diag:
+                q = np.einsum("nik,ik->nk", d * d, self._A[m, K.ADD, :, :nk][:, trust])
+            else:
+                Mm = self._G[m, :nk, K.GM][trust]  # (k, N, N), upper triangular: D = M' M
+                q = np.einsum("kai,nik->nka", Mm, d) ** 2
+                q = q.sum(-1)
+            if str(self.kernel).lower() == "gaussian":
+                w = np.exp(-0.5 * q)
+            else:
+                u = np.maximum(1.0 - 0.25 * q, 0.0)
+                w = u * u
+            out[:, m] = w.max(axis=1)
+        return out[0] if single else out
+
     def predict_one(self, x):
         """Fast path for one sample: x (N,) -> (y (M,), conf (M,)), output units.
 
