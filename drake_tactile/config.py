@@ -764,6 +764,15 @@ maps among 0, 1, 2, 4, the direct map among 0, 1, 2 (ball) and 0, 1 (dumbbell); 
 "Defaults")."""
 
 
+INPUT_FILTER_HZ = {"ideal": {"torque": 0.0, "sensor": 0.0, "direct": 0.0, "direct_structured": 0.0},
+                   "realistic": {"torque": 0.0, "sensor": 0.0, "direct": 10.0, "direct_structured": 10.0}}
+"""The default of each map's ``learning.<kind>_input_filter_hz`` per sensing model: none for
+the exact signals of the ideal model; under realistic sensing chosen on the validation
+trajectories for the direct maps (README "Defaults"). The torque and sensor maps keep the
+recorded samples: the Kalman filters of ``dynamics`` and ``tactile`` evaluate them at the
+measured, causal sample, and a map fitted to lag-free data is worse there (README)."""
+
+
 @dataclass
 class LearningConfig:
     """What is learned from the PID data (paper 6.5)."""
@@ -772,7 +781,9 @@ class LearningConfig:
         "direct_masses": Rule(low=0.0, min_length=1),
         "torque_excited_copies": Rule(low=0, sentinel=-1), "sensor_excited_copies": Rule(low=0, sentinel=-1),
         "direct_excited_copies": Rule(low=0, sentinel=-1), "direct_structured_excited_copies": Rule(low=0, sentinel=-1),
-        "direct_structured_rate_cutoff_hz": Rule(low=0.0, high=500.0), "direct_dagger_rounds": NONNEGATIVE,
+        "direct_structured_rate_cutoff_hz": Rule(low=0.0, high=500.0),
+        **{f"{kind}_input_filter_hz": Rule(low=0.0, high=250.0, sentinel=-1.0)
+           for kind in ("torque", "sensor", "direct", "direct_structured")}, "direct_dagger_rounds": NONNEGATIVE,
         "direct_dagger_trials": Rule(low=1)}
     """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
 
@@ -808,6 +819,19 @@ class LearningConfig:
     direct_structured_rate_cutoff_hz: float = 0.0
     """Cutoff [Hz] of a first-order low-pass on the readings' backward difference s_dot (the
     same filter on the training data and in the loop); 0: none."""
+    torque_input_filter_hz: float = -1.0
+    """The torque maps' training data as a practitioner prepares them offline: > 0, the
+    recorded joint positions, torques and pad readings low-passed at this cutoff forward and
+    backward (zero phase, no lag), v and vdot differentiated from the filtered positions
+    (data.offline_estimates); 0, the recorded causal samples; -1, the sensing model's
+    default (:data:`INPUT_FILTER_HZ`). The recordings stay as they are; the filter is part
+    of the model cache key."""
+    sensor_input_filter_hz: float = -1.0
+    """Likewise for the sensor maps."""
+    direct_input_filter_hz: float = -1.0
+    """Likewise for the direct map."""
+    direct_structured_input_filter_hz: float = -1.0
+    """Likewise for the structured direct map's learned part."""
     direct_dagger_rounds: int = 0
     """DAgger-style aggregation rounds of the direct map (drake_tactile/dagger.py): each
     round runs the ``direct`` strategy's closed loop with the previous round's map on the
@@ -834,6 +858,13 @@ class LearningConfig:
             if getattr(out, name) == -1:
                 setattr(out, name, per_task[task] if protocol == "project" else 0)
         return out
+
+    def input_filter(self, kind: str) -> float:
+        """The resolved ``<kind>_input_filter_hz`` (a ``ValueError`` while still -1)."""
+        hz = getattr(self, f"{kind}_input_filter_hz")
+        if hz < 0:
+            raise ValueError(f"learning.{kind}_input_filter_hz is still -1 (filled in by experiment.resolve)")
+        return float(hz)
 
     def m2_for(self, task: str) -> float:
         return self.m2 if self.m2 > 0 else {"ball": 0.03, "dumbbell": 0.06}[task]

@@ -217,8 +217,8 @@ def round_key(base: Dataset, recorded_digests: list[str], params, round_: int) -
     :func:`~drake_tactile.learning.train_direct`), later rounds hash the digests of the PID
     data and of every recorded file, the parameters and the round."""
     if round_ == 0:
-        return _key("direct", base.file_digests(), params)
-    return _key("direct_dagger", base.file_digests() + list(recorded_digests), params, f"round {round_}")
+        return _key("direct", base.file_digests(), params, base.input_key)
+    return _key("direct_dagger", base.file_digests() + list(recorded_digests), params, f"round {round_}{base.input_key}")
 
 
 def dagger_rounds(config: ExperimentConfig, base: Dataset, rounds: int, *, data_dir=None,

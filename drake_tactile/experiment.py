@@ -38,7 +38,7 @@ import numpy as np
 from drake_tactile.artifacts import ResultsFolder
 from drake_tactile.claims import write_claims
 from drake_tactile.cli import die_with_parent, worker_pool
-from drake_tactile.config import ConfigError, ExperimentConfig, SceneConfig, check_config, config_hash, dump_config
+from drake_tactile.config import INPUT_FILTER_HZ, ConfigError, ExperimentConfig, SceneConfig, check_config, config_hash, dump_config
 from drake_tactile.data import CollectionConfigs, collect, load_dataset
 from drake_tactile.learning import (direct_model_path, evaluate_map, train_direct, train_direct_part,
                                     structured_labels, train_direct_structured, train_linear_in_mass)
@@ -77,6 +77,9 @@ def resolve(config: ExperimentConfig) -> ExperimentConfig:
     check_task(c.task)
     c.scene = dataclasses.replace(c.scene, task=c.task)
     c.learning = c.learning.with_task_defaults(c.task, c.protocol)
+    for kind, hz in INPUT_FILTER_HZ[c.sensing.model].items():
+        if getattr(c.learning, f"{kind}_input_filter_hz") == -1:
+            setattr(c.learning, f"{kind}_input_filter_hz", hz)
     if not c.strategies:
         c.strategies = strategies_for(c.task)
     if len(set(c.strategies)) != len(c.strategies):
@@ -147,6 +150,8 @@ def defaults_applied(config: ExperimentConfig) -> list[str]:
                                                                      else ""))
     for kind in ("torque", "sensor", "direct", "direct_structured"):
         notes.append(f"learning.{kind}_excited_copies = {config.learning.excited_copies(kind)}")
+    notes.append("learning.*_input_filter_hz = " + ", ".join(
+        f"{kind} {config.learning.input_filter(kind):g}" for kind in INPUT_FILTER_HZ[config.sensing.model]))
     notes.append(f"control.feedback_fraction = {config.control.feedback_fraction_for(task):g}"
                  + (" (task default)" if config.control.feedback_fraction == -1 else ""))
     params = resolve_sensing(config.sensing)
@@ -219,14 +224,14 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
     datasets = {}
 
     def dataset(masses, kind):
-        copies = config.learning.excited_copies(kind)
-        key = (tuple(masses), copies)
+        copies, hz = config.learning.excited_copies(kind), config.learning.input_filter(kind)
+        key = (tuple(masses), copies, hz)
         if key not in datasets:
             datasets[key] = load_dataset(config.task, masses, config.training_trajectories, cc, copies=copies,
-                                         progress=progress)
+                                         input_filter_hz=hz, progress=progress)
         return datasets[key]
 
-    def record(name, tm, masses, xy):
+    def record(name, tm, masses, xy, kind):
         regression[name] = {"nmse": tm.nmse_test, "receptive_fields": tm.n_receptive_fields,
                             "train_seconds": tm.train_seconds}
         if tm.nmse_plain is not None:
@@ -235,7 +240,8 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
         paths = collect(config.task, masses, config.validation_trajectories, cc, progress=False)
 
         def load_xy():
-            d = load_dataset(config.task, masses, config.validation_trajectories, cc, progress=False)
+            d = load_dataset(config.task, masses, config.validation_trajectories, cc, progress=False,
+                             input_filter_hz=config.learning.input_filter(kind))
             parts = [xy(d, i) for i in range(len(masses))]
             return np.vstack([p[0] for p in parts]), np.vstack([p[1] for p in parts])
 
@@ -276,7 +282,7 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
                 setattr(models, kind, model)
                 for m, tm in zip((m1, m2), maps):
                     record(f"{kind}_m{m:g}", tm, [m],
-                           lambda d, i, target=target: (d.x(i), d.contexts[i][target]))
+                           lambda d, i, target=target: (d.x(i), d.contexts[i][target]), kind)
         if "direct_structured" in wanted:
             ds = dataset(config.learning.direct_masses, "direct_structured")
             models.direct_structured, tm = train_direct_structured(
@@ -284,7 +290,7 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
                 pad_damping=config.learning.direct_structured_pad_damping,
                 rate_cutoff_hz=config.learning.direct_structured_rate_cutoff_hz, progress=progress)
             record("direct_structured", tm, config.learning.direct_masses,
-                   lambda d, i: (d.x(i), structured_labels(models.direct_structured, d, i)))
+                   lambda d, i: (d.x(i), structured_labels(models.direct_structured, d, i)), "direct_structured")
         if "direct" in wanted:
             base = dataset(config.learning.direct_masses, "direct")
             rounds = config.learning.direct_dagger_rounds
@@ -297,7 +303,7 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
                 tm = train_direct(base, config.learning.direct, progress=progress, helper_columns=helper_columns,
                                   wait_helper=wait_helper if helper is not None else None)
             models.direct = tm.model
-            record("direct", tm, config.learning.direct_masses, lambda d, i: (d.xs(i), d.contexts[i]["tau"]))
+            record("direct", tm, config.learning.direct_masses, lambda d, i: (d.xs(i), d.contexts[i]["tau"]), "direct")
             regression["direct"]["model_file"] = tm.path.name
             lengths = [len(c["t"]) for c in base.contexts]
             regression["direct"]["samples"] = last.samples if rounds > 0 else sum(lengths)
@@ -342,7 +348,8 @@ def _train_direct_main(config_yaml: str, columns) -> None:
     die_with_parent()
     config = yaml_load_typed(schema=ExperimentConfig, data=config_yaml)
     base = load_dataset(config.task, config.learning.direct_masses, config.training_trajectories,
-                        collection_configs(config), copies=config.learning.excited_copies("direct"), progress=False)
+                        collection_configs(config), copies=config.learning.excited_copies("direct"), progress=False,
+                        input_filter_hz=config.learning.input_filter("direct"))
     train_direct_part(base, config.learning.direct, [int(c) for c in columns])
 
 

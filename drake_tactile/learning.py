@@ -272,7 +272,8 @@ def train_linear_in_mass(kind: str, dataset: Dataset, target: str, params: LwprP
     for m in (m1, m2):
         i = dataset.masses.index(m)
         X, Y = dataset.x(i), dataset.contexts[i][target]
-        tm = train_map(f"{kind}_m{m:g}", X, Y, params, _key(kind, dataset.context_digests(i), params), model_dir,
+        tm = train_map(f"{kind}_m{m:g}", X, Y, params, _key(kind, dataset.context_digests(i), params, dataset.input_key),
+                       model_dir,
                        progress, plain=dataset.plain[i] if dataset.copies else None)
         if dataset.copies:
             if progress:
@@ -284,7 +285,7 @@ def train_linear_in_mass(kind: str, dataset: Dataset, target: str, params: LwprP
 
 
 def _direct_key(dataset: Dataset, params: LwprParams) -> str:
-    return _key("direct", dataset.file_digests(), params)
+    return _key("direct", dataset.file_digests(), params, dataset.input_key)
 
 
 def direct_model_path(dataset: Dataset, params: LwprParams, model_dir: Path = DEFAULT_MODEL_DIR) -> Path:
@@ -385,7 +386,8 @@ def train_direct_structured(dataset: Dataset, params: LwprParams, scene_config, 
         if dataset.copies else None
     # The key: the data, the parameters and what T depends on (the pads and the arm's kinematics).
     key = _key("direct_structured", dataset.file_digests(), params,
-               extra=f"T: {dump_config(dataclasses.replace(scene_config, initial_mass=0.0))}; r: {model.rate_weight!r}; a: {model.rate_pole!r}")
+               extra=f"T: {dump_config(dataclasses.replace(scene_config, initial_mass=0.0))}; r: {model.rate_weight!r}; "
+                     f"a: {model.rate_pole!r}{dataset.input_key}")
     tm = _train_map("direct_structured", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain)
     model.arm = tm.model
     return model, tm

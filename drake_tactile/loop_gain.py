@@ -251,7 +251,9 @@ def summarize_analysis(data: dict, tail: int = 2000, window: int = 100) -> dict:
     second difference) per joint over the last ``tail`` steps and over the first ``tail``;
     the step at which the trailing ``window``-step RMS jitter of the worst joint first
     exceeds 10x its median over the first ``tail`` steps (chatter onset; None if never);
-    the largest loop figures and the first analysed step where each exceeds 1."""
+    the closed loop's largest spectral radius (its step and frequency) and the fraction of
+    analysed steps with a mode growing faster than 0.1 % a step; the largest loop figures
+    and the first analysed step where each exceeds 1."""
     tau = np.asarray(data["tau"], dtype=float)
     second = tau[1:-1] - 0.5 * (tau[:-2] + tau[2:])
     out = {"jitter_sd_last": np.std(second[-tail:], axis=0).tolist(),
@@ -265,6 +267,14 @@ def summarize_analysis(data: dict, tail: int = 2000, window: int = 100) -> dict:
     out["chatter_joint"] = j
     out["chatter_onset_step"] = int(above[0] + 1) if above.size else None
     steps = np.asarray(data["step"], dtype=int)
+    radius = np.asarray(data["spectral_radius"], dtype=float)
+    worst = int(np.argmax(radius))
+    out["spectral_radius_max"] = float(radius[worst])
+    out["spectral_radius_max_step"] = int(steps[worst])
+    dt = float(data["t"][1] - data["t"][0])
+    if "eigenvalues" in data:
+        out["spectral_radius_max_hz"] = float(abs(np.angle(np.asarray(data["eigenvalues"])[worst][0])) / (2 * np.pi * dt))
+    out["growing_fraction"] = float(np.mean(radius > 1.001))
     if "support" in data:
         w = np.asarray(data["support"], dtype=float)
         out["support_median"] = float(np.median(w))

@@ -54,8 +54,9 @@ def plot_sensor_projection(paths, out) -> Path:
 def plot_loop_gain(data: dict, out, title: str = "") -> Path:
     """The loop analysis of one trial (drake_tactile.loop_gain.analyse_trial's arrays):
     top, the torque jitter |tau_k - (tau_{k-1} + tau_{k+1}) / 2| per joint (trailing 50-step
-    RMS); middle, the closed loop's sample-rate radius and the largest real eigenvalue of the
-    Nyquist loop gain with the learned and with the physical d tau / d s (chatter at 1);
+    RMS); middle, the closed loop's spectral radius - 1, its sample-rate radius and the
+    largest real eigenvalue of the Nyquist loop gain with the learned and with the physical
+    d tau / d s (chatter at 1);
     bottom, |d tau / d s| learned over physical. Writes a PNG; returns its path."""
     import matplotlib
 
@@ -75,12 +76,14 @@ def plot_loop_gain(data: dict, out, title: str = "") -> Path:
     axes[0].set_ylabel("torque jitter [N m]\n(50-step RMS)")
     axes[0].legend(fontsize=7, ncol=3)
     ax = axes[1]
+    ax.plot(tk, np.asarray(data["spectral_radius"]) - 1.0, "C1.-", lw=0.8, ms=3,
+            label="closed loop: spectral radius - 1 (> 0: a growing mode)")
     ax.plot(tk, data["sample_rate_radius"], "k.-", lw=0.8, ms=3, label="closed loop: largest |lambda|, Re < 0")
     if learned:
         ax.plot(tk, data["nyquist_learned"], "C3.-", lw=0.8, ms=3, label="loop gain at Nyquist, learned d tau/d s")
     ax.plot(tk, data["nyquist_physical"], "C2.-", lw=0.8, ms=3, label="loop gain at Nyquist, physical d tau/d s")
     ax.axhline(1.0, color="0.5", ls=":", lw=0.8)
-    ax.set_yscale("symlog", linthresh=1e-2)
+    ax.set_yscale("symlog", linthresh=1e-3)
     ax.set_ylabel("gain")
     ax.legend(fontsize=7)
     if learned:

@@ -117,3 +117,25 @@ def test_dataset_with_excited_copies(short_ball):
     assert meta["excitation_copy"] == 1
     with pytest.raises(ValueError, match="copies"):
         collect("ball", [0.005], [1.0], SHORT, copies=-1, cache_dir=cache)
+
+
+def test_the_offline_filter_has_zero_phase_and_the_butterworth_gain_squared():
+    """zero_phase_lowpass on a sine of f = 5 Hz at f_c = 10 Hz: the same phase, and the gain of
+    a 2nd-order Butterworth run twice, 1 / (1 + (f / f_c)^4) = 16 / 17; the offline estimates
+    differentiate the filtered position (v = its central difference)."""
+    from drake_tactile.data import offline_estimates, zero_phase_lowpass
+
+    dt, f, fc = 1e-3, 5.0, 10.0
+    t = np.arange(6000) * dt
+    x = np.sin(2 * np.pi * f * t + 0.3)
+    y = zero_phase_lowpass(x, dt, fc)
+    basis = np.column_stack([np.sin(2 * np.pi * f * t), np.cos(2 * np.pi * f * t)])[1000:-1000]
+    (a, b), *_ = np.linalg.lstsq(basis, y[1000:-1000], rcond=None)
+    assert np.hypot(a, b) == pytest.approx(16 / 17, rel=1e-4)
+    assert np.arctan2(b, a) == pytest.approx(0.3, abs=1e-6)
+    rec = {"q": np.column_stack([x] * 3), "tau": np.column_stack([x] * 3), "s": np.column_stack([x] * 5),
+           "v": np.zeros((6000, 3)), "vdot": np.zeros((6000, 3)), "t": t}
+    out = offline_estimates(rec, dt, fc)
+    np.testing.assert_allclose(out["q"][:, 0], y, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(out["v"][1:-1, 0], (y[2:] - y[:-2]) / (2 * dt), rtol=1e-12)
+    assert np.all(rec["v"] == 0)  # the recording itself is left as it was
