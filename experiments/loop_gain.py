@@ -51,8 +51,13 @@ def _main(argv) -> int:
     p.add_argument("--response-steps", type=int, default=40, help="impulse response length (default 40)")
     p.add_argument("--out", help="output folder (default results/loop_gain/<task>_<strategy>_<trajectory>)")
     p.add_argument("--plot", metavar="FOLDER", help="only redraw FOLDER/loop_gain.png from its loop_gain.npz")
+    p.add_argument("--table", nargs="+", metavar="FOLDER", help="only print a markdown table of saved analyses")
     add_config_arguments(p)
     args = p.parse_args(argv)
+    if args.table:
+        with checking("--table"):
+            print(summary_table([json.loads((Path(d) / "loop_gain.json").read_text()) for d in args.table]))
+        return 0
     if args.plot:
         with checking("--plot"):
             data = dict(np.load(Path(args.plot) / "loop_gain.npz"))
@@ -84,6 +89,28 @@ def _main(argv) -> int:
     plot_loop_gain(data, out / "loop_gain.png", title=f"{config.task} {args.strategy}, trajectory {trajectory:g}")
     print(json.dumps(summary))
     return 0
+
+
+def summary_table(rows: list[dict]) -> str:
+    """The README's table of loop analyses (one row each, from their loop_gain.json)."""
+    def fmt(v, spec=".3g"):
+        return "-" if v is None else format(v, spec)
+
+    lines = ["| task, line | strategy | torque jitter s.d., last / first 2000 steps, joint 2 [N m] | chatter onset [s] "
+             "| spectral radius, max (at [s], [Hz]) / steps with a growing mode | Nyquist loop gain, learned / physical "
+             "d tau/d s | \\|d tau/d s\\| learned / physical, median | support (largest RF activation), median / "
+             "steps below the cutoff |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in rows:
+        dt = 1e-3
+        onset = None if r.get("chatter_onset_step") is None else r["chatter_onset_step"] * dt
+        lines.append(
+            f"| {r['task']} {r['trajectory']:g} | {r['strategy']} | {fmt(r['jitter_sd_last'][1])} / "
+            f"{fmt(r['jitter_sd_first'][1])} | {fmt(onset)} | {r['spectral_radius_max']:.4f} "
+            f"({r['spectral_radius_max_step'] * dt:.2f}, {r.get('spectral_radius_max_hz', 0):.0f}) / "
+            f"{100 * r['growing_fraction']:.0f} % | {fmt(r.get('nyquist_learned_max'), '.2g')} / "
+            f"{fmt(r.get('nyquist_physical_max'), '.2g')} | {fmt(r.get('sensitivity_ratio_median'), '.2f')} | "
+            f"{fmt(r.get('support_median'), '.2g')} / {100 * r.get('unsupported_fraction', 0):.0f} % |")
+    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -14,7 +14,9 @@ Draws, from whichever of these exist (a missing source is reported and skipped):
 * ``study_push_<task>.png``: the push study (results/study/push_<task>_seeds): hand RMSE
   during and after the push and the mass estimate's bias during it, per push;
 * ``dagger_dumbbell.png``: the direct map's last-2000 hand RMSE per DAgger round
-  (results/dagger_dumbbell/dagger.json).
+  (results/dagger_dumbbell/dagger.json);
+* ``loop_gain_dumbbell_<strategy>_0.55.png``: the closed-loop analysis of the paper's and the
+  structured direct map on the dumbbell's middle line (results/loop_gain/, experiments/loop_gain.py).
 """
 
 from __future__ import annotations
@@ -24,12 +26,15 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from drake_tactile.cli import run  # noqa: E402
 from drake_tactile.dagger import plot_study as plot_dagger  # noqa: E402
 from drake_tactile.figures import plot_tracking_error  # noqa: E402
+from drake_tactile.plots import plot_loop_gain  # noqa: E402
 from drake_tactile.sweep import plot_study  # noqa: E402
 
 
@@ -80,6 +85,14 @@ def _main(argv) -> int:
                 out / f"study_push_{task}.png", title=f"{task}: a 0.5 s external push (ideal sensing)"))
         else:
             missing.append(str(push))
+
+    for name, title in (("dumbbell_direct_0.55", "dumbbell, line 0.55: the paper's direct map"),
+                        ("dumbbell_direct_structured_0.55", "dumbbell, line 0.55: the structured direct map")):
+        npz = res / "loop_gain" / name / "loop_gain.npz"
+        if npz.is_file():
+            written.append(plot_loop_gain(dict(np.load(npz)), out / f"loop_gain_{name}.png", title=title))
+        else:
+            missing.append(str(npz))
 
     dagger = res / "dagger_dumbbell" / "dagger.json"
     if dagger.is_file():

@@ -1,0 +1,35 @@
+"""The paper's claim C5 on the dumbbell, full data (slow: uses/fills the .cache).
+
+"During the last part of the movement, tracking was better with the direct mapping" (sec.
+7.2): over the last 2000 steps of every test line the structured direct map's hand RMSE is
+below the dynamics pathway's, with the claims' own threshold (drake_tactile.claims:
+direct_better_ratio), evaluated by the claims code on the trials' records. (The paper's
+literal map fails C5, README "The direct map in closed loop"; its 14-input map is left out
+here to keep the suite short.)
+"""
+
+import pytest
+
+from drake_tactile.claims import THRESHOLDS, evaluate_claims
+from drake_tactile.config import ExperimentConfig
+from drake_tactile.experiment import prepare_models, resolve, run_guarded_trial
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def dumbbell_records():
+    cfg = resolve(ExperimentConfig(task="dumbbell", strategies=["dynamics", "direct_structured"]))
+    models = prepare_models(cfg, progress=False)[0]
+    rigs = {}
+    return [run_guarded_trial(cfg, models, s, tr, 0, rigs) for s in cfg.strategies for tr in cfg.test_trajectories]
+
+
+def test_c5_holds_for_the_structured_direct_map(dumbbell_records):
+    assert all(r["status"] == "ok" for r in dumbbell_records), [r["reason"] for r in dumbbell_records]
+    report = evaluate_claims({"task": "dumbbell", "trials": dumbbell_records})
+    c5s = next(e for e in report["claims"] if e["id"] == "C5s")
+    assert c5s["verdict"] == "pass", c5s["reason"]
+    ratios = c5s["measured"]["direct_structured_over_dynamics"]
+    assert set(ratios) == {"0.45", "0.55", "0.65"}
+    assert max(ratios.values()) < THRESHOLDS["direct_better_ratio"].value
