@@ -22,7 +22,8 @@ def test_quick_run_writes_metrics(task, tmp_path):
                            "--out", str(out)], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     metrics = json.loads((out / "metrics.json").read_text())
-    strategies = {"pid_low_gain", "dynamics", "tactile", "direct", "oracle", "inertial", "tactile_physics"} | (
+    strategies = {"pid_low_gain", "dynamics", "tactile", "direct", "direct_structured", "oracle", "inertial",
+                  "tactile_physics"} | (
         {"fixed_mass"} if task == "ball" else set())
     assert {r["strategy"] for r in metrics["trials"]} == strategies
     for r in metrics["trials"]:
