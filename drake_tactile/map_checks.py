@@ -6,8 +6,8 @@
   vdot). Along PID-tracked training paths vdot is nearly a function of (q, v); a ratio far
   below 1 means the map cannot predict the torque off the training manifold.
 * :func:`sensor_gain_check`: the direct map's d tau / d s against the static physics of
-  the pads, kappa J_G^T R_WG e_i (pad i's spring force along its axis e_i, carried to the
-  arm joints through the grasp frame's translational Jacobian J_G).
+  the pads, -kappa J_G^T R_WG e_i (the torque that balances pad i's spring force along its
+  axis e_i, carried to the arm joints through the grasp frame's translational Jacobian J_G).
 
 Both evaluate along a task trajectory's desired (q, v, vdot) at evenly spaced steps.
 """
@@ -15,12 +15,12 @@ Both evaluate along a task trajectory's desired (q, v, vdot) at evenly spaced st
 from __future__ import annotations
 
 import numpy as np
-from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_tactile.config import ExperimentConfig
 from drake_tactile.scene import build_scene, settled_state
 from drake_tactile.systems.oracle import OracleFeedforward
+from drake_tactile.tactile_physics import spring_torque_matrix
 from drake_tactile.trajectories import joint_trajectory
 
 
@@ -51,26 +51,21 @@ def inertia_identification(config: ExperimentConfig, regressor, mass: float, tra
 
 def sensor_gain_check(config: ExperimentConfig, direct, s_reference: np.ndarray, trajectory: float,
                       n_points: int = 12) -> np.ndarray:
-    """Ratios (n_points, 5): the direct map's d tau / d s_i projected on the physical
-    column kappa J_G^T R_WG e_i, over that column's squared norm (1 = physics; the sign
-    follows the reading's convention, s < 0 when a pad is pushed in). ``s_reference``
-    (n_steps, 5) supplies the sensor part of the query point at each step."""
+    """Ratios (n_points, 5): the direct map's d tau / d s_i projected on the physical column
+    T e_i, T = -kappa J_G^T R_WG N^T (:func:`drake_tactile.tactile_physics.spring_torque_matrix`,
+    the torque that balances pad i's spring force on the hand), over that column's squared
+    norm (1 = physics). ``s_reference`` (n_steps, 5) supplies the sensor part of the query
+    point at each step."""
     jt = joint_trajectory(config.task, trajectory, config.trajectory)
     scene = build_scene(DiagramBuilder(), config.scene)
-    plant = scene.plant
-    ctx = plant.CreateDefaultContext()
-    arm_v = [j.velocity_start() for j in scene.arm_joints]
-    G = scene.grasp_frame
+    ctx = scene.plant.CreateDefaultContext()
     out = []
     for k in _steps(jt.n_steps, n_points):
         x = jt.desired(k * config.scene.time_step)
         _, J = direct.predict_J(np.concatenate([x, s_reference[min(k, len(s_reference) - 1)]]))
         for joint, q in zip(scene.arm_joints, x[:3]):
             joint.set_angle(ctx, q)
-        Jg = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, G, np.zeros(3),
-                                                     plant.world_frame(), plant.world_frame())[:, arm_v]
-        R = G.CalcPoseInWorld(ctx).rotation().matrix()
-        phys = config.scene.pad_stiffness * Jg.T @ (R @ scene.pad_axes_G.T)
+        phys = spring_torque_matrix(scene, ctx)
         learned = J[:, 9:9 + phys.shape[1]]
         out.append([float(learned[:, i] @ phys[:, i] / (phys[:, i] @ phys[:, i])) for i in range(phys.shape[1])])
     return np.array(out)

@@ -40,3 +40,32 @@ def test_inertia_ratio_of_the_true_mass_matrix(scale):
     cfg = resolve(ExperimentConfig(task="ball"))
     r = inertia_identification(cfg, MassMatrixMap(cfg, 0.03, scale), 0.03, 1.0, n_points=5)
     np.testing.assert_allclose(r, scale, rtol=1e-9)
+
+
+class PadPhysicsDirectMap:
+    """A stand-in direct map whose d tau / d s is ``scale`` times the torque that balances the
+    pads' spring forces (checked against Drake's generalised forces in
+    tests/test_structured_direct.py)."""
+
+    def __init__(self, config, scale):
+        self.scene = build_scene(DiagramBuilder(), config.scene)
+        self.ctx = self.scene.plant.CreateDefaultContext()
+        self.scale = scale
+
+    def predict_J(self, z):
+        from drake_tactile.tactile_physics import spring_torque_matrix
+
+        for joint, q in zip(self.scene.arm_joints, z[:3]):
+            joint.set_angle(self.ctx, q)
+        J = np.zeros((3, 14))
+        J[:, 9:] = self.scale * spring_torque_matrix(self.scene, self.ctx)
+        return np.zeros(3), J
+
+
+@pytest.mark.parametrize("scale", [1.0, -0.5])
+def test_sensor_gain_of_the_pads_physics(scale):
+    from drake_tactile.map_checks import sensor_gain_check
+
+    cfg = resolve(ExperimentConfig(task="ball"))
+    r = sensor_gain_check(cfg, PadPhysicsDirectMap(cfg, scale), np.zeros((5000, 5)), 1.0, n_points=4)
+    np.testing.assert_allclose(r, scale, rtol=1e-9)
