@@ -20,8 +20,6 @@ from drake_tactile.cli import InputError
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
-TASKS = ("ball", "dumbbell")
-
 
 class ConfigError(InputError):
     """A config value that is not allowed; the message names its dotted key (exit 2 in the
@@ -145,6 +143,26 @@ def check_config(config, prefix: str = "") -> None:
         check(prefix)
 
 
+def changed_fields(before, after, prefix: str = "") -> list[tuple[str, object]]:
+    """(dotted key, value in ``after``) of every field whose value differs between two
+    configs of one schema (e.g. what ``resolve`` filled in), in field order."""
+    out = []
+    for name in sorted(_field_names(after), key=list(_field_names_ordered(after)).index):
+        a, b = getattr(before, name), getattr(after, name)
+        key = f"{prefix}{name}"
+        if dataclasses.is_dataclass(b) or isinstance(b, MultibodyPlantConfig):
+            out += changed_fields(a, b, f"{key}.")
+        elif a != b:
+            out.append((key, b))
+    return out
+
+
+def _field_names_ordered(obj) -> list[str]:
+    if dataclasses.is_dataclass(obj):
+        return [f.name for f in dataclasses.fields(obj)]
+    return [f.name for f in getattr(type(obj), "__fields__", ())]
+
+
 def _check_plant_config(config: MultibodyPlantConfig, prefix: str) -> None:
     from pydrake.multibody.plant import AddMultibodyPlant
     from pydrake.systems.framework import DiagramBuilder
@@ -167,7 +185,7 @@ class SceneConfig:
     largest ball 0.03, see models/sdf/lwr3.sdf).
     """
     RULES: ClassVar[dict] = {
-        "task": Rule(choices=TASKS), "pad_stiffness": POSITIVE, "pad_damping": NONNEGATIVE,
+        "pad_stiffness": POSITIVE, "pad_damping": NONNEGATIVE,
         "finger_preload": POSITIVE, "initial_mass": NONNEGATIVE, "mass_floor": POSITIVE, "settle_time": POSITIVE}
     """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
 
@@ -368,7 +386,7 @@ def replace(config: C, **changes) -> C:
     return dataclasses.replace(config, **changes)
 
 
-__all__ = ["TASKS", "SceneConfig", "load_config", "dump_config", "config_hash", "apply_override", "apply_cli_overrides",
+__all__ = ["SceneConfig", "load_config", "dump_config", "config_hash", "apply_override", "apply_cli_overrides",
            "add_config_arguments", "config_from_args", "replace", "field"]
 
 
@@ -665,16 +683,12 @@ class ModelBasedConfig:
     prefilter_hz: float = -1.0
     """Cutoff [Hz] of the low-pass both estimators apply to both sides of their linear
     models (tau and Y; the pads' force and b) before the update; 0 = off; -1 = half the
-    sensing model's acceleration cutoff (off for the ideal model's exact acceleration,
+    sensing model's acceleration cutoff (filled in by ``resolve``) (off for the ideal model's exact acceleration,
     10 Hz for the realistic one's 20 Hz; measured on the big eight, one trial, realistic
     sensing: inertial mass nMSE 0.31 / 0.082 / 0.047 and tactile_physics 0.094 / 0.043 /
     0.023 with off / 5 Hz / 10 Hz). Averages the noise of a measured acceleration, which
     biases a regression on it towards zero mass."""
 
-    def prefilter_for(self, acceleration_cutoff_hz: float) -> float:
-        if self.prefilter_hz >= 0:
-            return self.prefilter_hz
-        return 0.5 * acceleration_cutoff_hz
 
 
 @dataclass
@@ -688,8 +702,8 @@ class ControlConfig:
 
 
     feedback_fraction: float = -1.0
-    """Low-gain PD as a fraction of the training PID gains; < 0 means the paper's value for
-    the task: 0.01 (ball), 0.04 (dumbbell)."""
+    """Low-gain PD as a fraction of the training PID gains; -1: the task's (the paper's: ball
+    0.01, dumbbell 0.04; ``TaskSpec.feedback_fraction``), filled in by ``resolve``."""
     fixed_mass: float = 0.03
     """The wrong, fixed mass of strategy ``fixed_mass`` (paper Fig. 11)."""
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
@@ -709,10 +723,6 @@ class ControlConfig:
     ``linearized`` expands it to first order about the planned path and runs in C++
     (systems/linearized_kalman.py; several times cheaper a step)."""
 
-    def feedback_fraction_for(self, task: str) -> float:
-        if self.feedback_fraction >= 0:
-            return self.feedback_fraction
-        return {"ball": 0.01, "dumbbell": 0.04}[task]
 
 
 @dataclass
@@ -756,14 +766,6 @@ class LwprParams:
     norm_out: list[float] = field(default_factory=list)
 
 
-EXCITED_COPIES = {"torque": {"ball": 2, "dumbbell": 4}, "sensor": {"ball": 2, "dumbbell": 4},
-                  "direct": {"ball": 1, "dumbbell": 0}, "direct_structured": {"ball": 0, "dumbbell": 0}}
-"""Excited copies per training trajectory (per labelled mass or context) of each map, per
-task, chosen on the task's validation trajectory (``split: validation``; torque and sensor
-maps among 0, 1, 2, 4, the direct map among 0, 1, 2 (ball) and 0, 1 (dumbbell); README
-"Defaults")."""
-
-
 INPUT_FILTER_HZ = {"ideal": {"torque": 0.0, "sensor": 0.0, "direct": 0.0, "direct_structured": 0.0},
                    "realistic": {"torque": 0.0, "sensor": 0.0, "direct": 10.0, "direct_structured": 10.0}}
 """The default of each map's ``learning.<kind>_input_filter_hz`` per sensing model: none for
@@ -791,7 +793,8 @@ class LearningConfig:
     m1: float = 0.005
     """Lighter labelled mass of the torque and sensor maps."""
     m2: float = -1.0
-    """Heavier labelled mass; < 0: the task's paper value (ball 0.03, dumbbell 0.06)."""
+    """Heavier labelled mass; -1: the task's (the paper's: ball 0.03, dumbbell 0.06;
+    ``TaskSpec.m2``), filled in by ``resolve``."""
     direct_masses: list[float] = field(default_factory=lambda: [round(0.005 * k, 3) for k in range(1, 13)])
     """The direct map's unlabelled contexts (paper: 0.005 ... 0.06 in steps of 0.005)."""
     torque: LwprParams = field(default_factory=lambda: LwprParams(init_D_acc=30.0, n_epochs=10))
@@ -805,7 +808,7 @@ class LearningConfig:
     """Excited copies (DataConfig.excitation) of each training trajectory added to the
     torque maps' data, per labelled mass; 0 = the paper's data alone (2 PID-tracked
     trajectories). Needed for the dynamics pathway (see ExcitationConfig). -1 = the task's
-    default, chosen on its validation trajectory (:data:`EXCITED_COPIES`; README
+    default, chosen on its validation trajectory (``TaskSpec.excited_copies``; README
     "Defaults"), filled in by ``experiment.resolve``."""
     sensor_excited_copies: int = -1
     """Likewise for the sensor maps."""
@@ -848,15 +851,15 @@ class LearningConfig:
                              f"filled in by experiment.resolve), got {n}")
         return int(n)
 
-    def with_task_defaults(self, task: str, protocol: str = "project") -> "LearningConfig":
-        """A copy with the -1 (default) excited-copy counts filled in: the task's validated
-        defaults (:data:`EXCITED_COPIES`) under the project's protocol, 0 (the paper's data
-        alone) under the paper's."""
+    def with_task_defaults(self, excited_copies, protocol: str = "project") -> "LearningConfig":
+        """A copy with the -1 (default) excited-copy counts filled in: ``excited_copies`` (the
+        task's validated defaults, ``TaskSpec.excited_copies``) under the project's protocol,
+        0 (the paper's data alone) under the paper's."""
         out = dataclasses.replace(self)
-        for kind, per_task in EXCITED_COPIES.items():
+        for kind, n in excited_copies.items():
             name = f"{kind}_excited_copies"
             if getattr(out, name) == -1:
-                setattr(out, name, per_task[task] if protocol == "project" else 0)
+                setattr(out, name, int(n) if protocol == "project" else 0)
         return out
 
     def input_filter(self, kind: str) -> float:
@@ -866,8 +869,6 @@ class LearningConfig:
             raise ValueError(f"learning.{kind}_input_filter_hz is still -1 (filled in by experiment.resolve)")
         return float(hz)
 
-    def m2_for(self, task: str) -> float:
-        return self.m2 if self.m2 > 0 else {"ball": 0.03, "dumbbell": 0.06}[task]
 
     def check(self, prefix: str = "") -> None:
         if self.m2 != -1.0 and self.m2 <= self.m1:
@@ -911,7 +912,7 @@ class MassScheduleConfig:
 class ExperimentConfig:
     """One whole experiment (``experiments/run_diagram.py``)."""
     RULES: ClassVar[dict] = {
-        "task": Rule(choices=TASKS), "trials": Rule(low=1), "seed": NONNEGATIVE,
+        "trials": Rule(low=1), "seed": NONNEGATIVE,
         "test_trajectories": FINITE, "training_trajectories": FINITE, "validation_trajectories": FINITE,
         "split": Rule(choices=("test", "validation")), "protocol": Rule(choices=("project", "paper")),
         "test_steps": NONNEGATIVE}
@@ -935,7 +936,7 @@ class ExperimentConfig:
     """Empty: the two extremal ones of the task's three."""
     validation_trajectories: list[float] = field(default_factory=list)
     """Trajectories for tuning, neither training nor test (a clash is an error). Empty: the
-    task's default (trajectories.VALIDATION_TRAJECTORIES: ball 0.925, dumbbell 0.5). Their
+    task's default (``TaskSpec.validation``: ball 0.925, dumbbell 0.5). Their
     PID data give the regression's whole-trajectory nMSE; ``split: validation`` runs the
     trials on them."""
     split: str = "test"
@@ -943,7 +944,7 @@ class ExperimentConfig:
     (validation_trajectories)."""
     protocol: str = "project"
     """How the learned maps' training data are made where their ``*_excited_copies`` are left
-    at -1: ``project`` (the defaults chosen on validation, :data:`EXCITED_COPIES`) or
+    at -1: ``project`` (the defaults chosen on validation, ``TaskSpec.excited_copies``) or
     ``paper`` (the paper's protocol: PID data on the two extremal trajectories alone, no
     excited copies). Explicit counts win in either."""
     test_steps: int = 0

@@ -66,9 +66,10 @@ from drake_tactile.config import (
 )
 from drake_tactile.pid import add_pid, set_pid_integral
 from drake_tactile.progress import Progress
-from drake_tactile.scene import check_task
+from drake_tactile.sensing import canonical_sensing
 from drake_tactile.simulation import run_trial
 from drake_tactile.station import Station, make_station
+from drake_tactile.tasks import check_task
 from drake_tactile.trajectories import (
     JointTrajectory,
     add_desired_state_source,
@@ -124,12 +125,14 @@ def check_mass(mass) -> float:
 
 def trial_key(task: str, mass: float, trajectory: float, configs: CollectionConfigs, copy: int = 0) -> str:
     """Hash of everything that determines a trial's data (``workers`` excluded; the
-    excitation signal only for an excited copy, ``copy`` >= 1)."""
+    excitation signal only for an excited copy, ``copy`` >= 1; the sensing model in its
+    canonical form, so a default written out and one left at -1 are the same data)."""
     data = dataclasses.replace(configs.data, workers=0, excitation=ExcitationConfig())
     extra = f"v{FORMAT_VERSION} {task} m={mass!r} traj={trajectory!r} seed={configs.seed}"
     if copy:
         extra += f" excited copy {copy}: {dump_config(configs.data.excitation)}"
-    return config_hash(configs.scene(task), configs.trajectory, configs.pid, data, configs.sensing, length=12) + "_" + \
+    sensing = canonical_sensing(configs.sensing)
+    return config_hash(configs.scene(task), configs.trajectory, configs.pid, data, sensing, length=12) + "_" + \
         hashlib.sha256(extra.encode()).hexdigest()[:8]
 
 

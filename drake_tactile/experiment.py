@@ -38,18 +38,19 @@ import numpy as np
 from drake_tactile.artifacts import ResultsFolder
 from drake_tactile.claims import write_claims
 from drake_tactile.cli import die_with_parent, worker_pool
-from drake_tactile.config import INPUT_FILTER_HZ, ConfigError, ExperimentConfig, SceneConfig, check_config, config_hash, dump_config
+from drake_tactile.config import (INPUT_FILTER_HZ, ConfigError, ExperimentConfig, SceneConfig, changed_fields,
+                                  check_config, config_hash, dump_config)
 from drake_tactile.data import CollectionConfigs, collect, load_dataset
 from drake_tactile.learning import (direct_model_path, evaluate_map, train_direct, train_direct_part,
                                     structured_labels, train_direct_structured, train_linear_in_mass)
 from drake_tactile.metrics import TAIL, mass_var_floor, push_metrics, trial_metrics
 from drake_tactile.page import write_index
 from drake_tactile.progress import Progress, report, shared_progress
-from drake_tactile.scene import check_task
-from drake_tactile.sensing import observation_noise_variances, resolve_sensing
+from drake_tactile.sensing import observation_noise_variances, resolve_sensing, with_model_defaults
 from drake_tactile.simulation import run_trial
 from drake_tactile.strategies import REGISTRY, Models, TestRig, build_test_rig, check_strategy, reset_rig, strategies_for
 from drake_tactile.systems.oracle import OracleFeedforward
+from drake_tactile.tasks import task_spec
 from drake_tactile.trajectories import (
     arm_kinematics,
     joint_trajectory,
@@ -74,9 +75,16 @@ def resolve(config: ExperimentConfig) -> ExperimentConfig:
     fields. :func:`defaults_applied` lists the defaults that were filled in."""
     c = copy.deepcopy(config)
     check_config(c)
-    check_task(c.task)
+    with _as_config_error("task"):
+        spec = task_spec(c.task)
     c.scene = dataclasses.replace(c.scene, task=c.task)
-    c.learning = c.learning.with_task_defaults(c.task, c.protocol)
+    c.learning = c.learning.with_task_defaults(spec.excited_copies, c.protocol)
+    if c.learning.m2 == -1:
+        c.learning.m2 = spec.m2
+    if c.learning.m2 <= c.learning.m1:
+        raise ConfigError(f"learning.m2: must be above learning.m1 = {c.learning.m1:g}, got {c.learning.m2:g}")
+    if c.control.feedback_fraction == -1:
+        c.control.feedback_fraction = spec.feedback_fraction
     for kind, hz in INPUT_FILTER_HZ[c.sensing.model].items():
         if getattr(c.learning, f"{kind}_input_filter_hz") == -1:
             setattr(c.learning, f"{kind}_input_filter_hz", hz)
@@ -100,7 +108,7 @@ def resolve(config: ExperimentConfig) -> ExperimentConfig:
         raise ConfigError(f"validation_trajectories: {clash} are also training or test trajectories")
     sched = dataclasses.replace(c.schedule)
     if sched.kind == "linear":
-        start, end = {"ball": (0.03, 0.0), "dumbbell": (0.0, 0.06)}[c.task]
+        start, end = spec.schedule
         sched.start = start if sched.start == -1 else sched.start
         sched.end = end if sched.end == -1 else sched.end
     elif sched.kind == "sine":
@@ -110,7 +118,11 @@ def resolve(config: ExperimentConfig) -> ExperimentConfig:
         raise ConfigError(f"trajectory.time_step: {c.trajectory.time_step} != scene.plant.time_step "
                           f"{c.scene.time_step} (the control step is the plant's)")
     with _as_config_error("sensing"):
-        resolve_sensing(c.sensing)
+        c.sensing = with_model_defaults(c.sensing)
+        params = resolve_sensing(c.sensing)
+    mb = c.control.model_based
+    if mb.prefilter_hz == -1:
+        mb.prefilter_hz = 0.5 * params.acceleration_cutoff_hz
     # The schedule and the trajectories (reach, IK) are checked here, before data or training.
     keys = ("test_trajectories", "training_trajectories") + (("validation_trajectories",) if c.split == "validation"
                                                               else ())
@@ -135,34 +147,16 @@ def _as_config_error(key: str):
         raise ConfigError(f"{key}: {err}") from err
 
 
-def defaults_applied(config: ExperimentConfig) -> list[str]:
-    """``key = value (why)`` for every default a resolved ``config`` runs with where its
-    field was left at its "default" marker (-1 or empty): the task's trajectories, schedule,
-    labelled mass, feedback gains and excited copies, and the sensing model's values."""
+def defaults_applied(given: ExperimentConfig, resolved: ExperimentConfig) -> list[str]:
+    """``key = value`` for every field ``resolve`` filled in (a -1 or empty "default" left in
+    ``given``: the task's trajectories, schedule, labelled mass, gains and excited copies,
+    the sensing model's values, ...), the run's first lines and config.yaml's heading."""
     notes = []
-    for key in ("test_trajectories", "training_trajectories", "validation_trajectories"):
-        notes.append(f"{key} = {getattr(config, key)}")
-    task = config.task
-    if config.schedule.kind in ("linear", "sine"):
-        notes.append(f"schedule = {config.schedule.kind} from {config.schedule.start:g}"
-                     + (f" to {config.schedule.end:g}" if config.schedule.kind == "linear" else ""))
-    notes.append(f"learning.m2 = {config.learning.m2_for(task):g}" + (" (task default)" if config.learning.m2 == -1
-                                                                     else ""))
-    for kind in ("torque", "sensor", "direct", "direct_structured"):
-        notes.append(f"learning.{kind}_excited_copies = {config.learning.excited_copies(kind)}")
-    notes.append("learning.*_input_filter_hz = " + ", ".join(
-        f"{kind} {config.learning.input_filter(kind):g}" for kind in INPUT_FILTER_HZ[config.sensing.model]))
-    notes.append(f"control.feedback_fraction = {config.control.feedback_fraction_for(task):g}"
-                 + (" (task default)" if config.control.feedback_fraction == -1 else ""))
-    params = resolve_sensing(config.sensing)
-    defaulted = [f.name for f in dataclasses.fields(config.sensing) if getattr(config.sensing, f.name) == -1.0]
-    if defaulted:
-        notes.append(f"sensing ({config.sensing.model} model defaults): "
-                     + ", ".join(f"{n} = {getattr(params, n):g}" for n in defaulted))
-    mb = config.control.model_based
-    if mb.prefilter_hz == -1:
-        notes.append(f"control.model_based.prefilter_hz = {mb.prefilter_for(params.acceleration_cutoff_hz):g} "
-                     "(half the acceleration cutoff)")
+    for key, value in changed_fields(given, resolved):
+        if key == "scene.task":
+            continue
+        text = f"{value:g}" if isinstance(value, float) else str(value)
+        notes.append(f"{key} = {text} (default)")
     return notes
 
 
@@ -216,7 +210,7 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
     the direct map's record has its ``samples`` and ``training_samples`` in either case."""
     wanted = {m for s in config.strategies for m in REGISTRY[s].needs}
     cc = collection_configs(config)
-    m1, m2 = config.learning.m1, config.learning.m2_for(config.task)
+    m1, m2 = config.learning.m1, config.learning.m2
     models, regression = Models(), {}
     var_tau, var_s = observation_noise_variances(resolve_sensing(config.sensing))
     noise_tau = var_tau + config.control.torque_model_std**2
@@ -416,7 +410,7 @@ def _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall):
         if not np.all(m_hat[:FIRST_UPDATE] == log[0][0]):
             raise RuntimeError("the logged mass estimate changed before its first update: the filter's timing "
                                "differs from the convention of drake_tactile.metrics")
-    m1, m2 = config.learning.m1, config.learning.m2_for(config.task)
+    m1, m2 = config.learning.m1, config.learning.m2
     rec = {"strategy": strategy, "trajectory": float(trajectory), "trial": int(trial), "steps": int(n_steps)}
     rec.update(trial_metrics(t=t, m_true=masses[:n_steps], p=p, p_d=p_d, tau=tau, tau_oracle=tau_or, m_hat=m_hat,
                              first_update=FIRST_UPDATE, var_floor=mass_var_floor(m1, m2), range_floor=abs(m2 - m1),
@@ -575,11 +569,11 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: 
     metrics.json beside it. ``replay``: strategies whose first trial on each test
     trajectory gets a 3-D replay in ``replays/`` (drake_tactile/replay.py)."""
     t_start = time.perf_counter()
-    config = resolve(config)
+    given, config = config, resolve(config)
     with ResultsFolder(out_dir, config_hash=config_hash(config)) as results_folder:
         out = results_folder.path
         (out / "traces").mkdir(parents=True, exist_ok=True)
-        notes = defaults_applied(config)
+        notes = defaults_applied(given, config)
         results_folder.write_text("config.yaml", "".join(f"# {n}\n" for n in notes) + dump_config(config))
         _log(f"{config.task}: running with")
         for n in notes:
@@ -618,6 +612,7 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: 
         results.sort(key=lambda r: order[(r["strategy"], r["trajectory"], r["trial"])])
         metrics = {
             "task": config.task,
+            "task_info": task_spec(config.task).info(),
             "split": config.split,
             "trajectories": trial_trajectories(config),
             "config_hash": config_hash(config),

@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from drake_tactile.strategies import REGISTRY  # noqa: E402
+from drake_tactile.tasks import task_info  # noqa: E402
 
 
 def _save(fig, path: Path) -> Path:
@@ -164,21 +165,13 @@ def plot_results(out_dir) -> list[Path]:
     written = []
     written.append(plot_inertial_estimates(out_dir, metrics))
     written.append(plot_tracking_error(out_dir, metrics))
-    if metrics["task"] == "ball":
-        written += [plot_mass_estimates(out_dir, metrics, "dynamics", "fig07_09_mass_from_dynamics.png",
-                                        "Mass inferred from joint torques (paper Figs. 7, 9)"),
-                    plot_mass_estimates(out_dir, metrics, "tactile", "fig08_10_mass_from_tactile.png",
-                                        "Mass inferred from tactile sensors (paper Figs. 8, 10)"),
-                    plot_hand_paths(out_dir, metrics, "fig11_hand_paths.png",
-                                    "Following the eight (paper Fig. 11); mass 0.03 -> 0", plane=(1, 2))]
-    else:
-        written += [plot_mass_estimates(out_dir, metrics, "dynamics", "fig12_mass_dynamics.png",
-                                        "Mass inference while the dumbbell swings (paper Fig. 12), dynamics"),
-                    plot_mass_estimates(out_dir, metrics, "tactile", "fig12_mass_tactile.png",
-                                        "Mass inference while the dumbbell swings, tactile"),
-                    plot_hand_paths(out_dir, metrics, "fig13_hand_paths.png",
-                                    "Swinging the dumbbell (paper Fig. 13); mass 0 -> 0.06", plane=(0, 2)),
-                    plot_hinge(out_dir, metrics)]
+    info = task_info(metrics)
+    names = info["figures"]
+    written += [plot_mass_estimates(out_dir, metrics, "dynamics", *names["mass_dynamics"]),
+                plot_mass_estimates(out_dir, metrics, "tactile", *names["mass_tactile"]),
+                plot_hand_paths(out_dir, metrics, *names["hand_paths"], plane=tuple(info["hand_plane"]))]
+    if info["hinge"]:
+        written.append(plot_hinge(out_dir, metrics))
     return [p for p in written if p is not None]
 
 

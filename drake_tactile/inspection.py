@@ -14,7 +14,7 @@
   against the object's weight: | sum_i f_i e_i + m g | / (m |g|), where f_i is the pad's
   spring force kappa (rest_i - q_i) net of the pad's own weight along its axis (i.e. the
   force the pad presses onto the object).
-* ``dumbbell_hinge_swing_rad``: the range of the hinge angle during the fast motion.
+* ``hinge_swing_rad``: the range of a swinging object's hinge angle during the fast motion.
 * ``step_cost_us``: median wall time per 1 ms step of the plant under Drake's PID.
 
 The fast motion: from pose ``q0`` every active joint swings as
@@ -266,8 +266,8 @@ def inspect_scene(scene_config: SceneConfig, icfg: InspectionConfig | None = Non
         "static_force_balance_rel_err": static_force_balance(scene_config, icfg.q0, float(masses[-1])),
         "step_cost_us": step_cost_us(scene_config, icfg),
     }
-    if scene_config.task == "dumbbell":
-        result["dumbbell_hinge_swing_rad"] = float(np.ptp(heavy["hinge"]))
+    if len(heavy["hinge"]):
+        result["hinge_swing_rad"] = float(np.ptp(heavy["hinge"]))
     return result
 
 

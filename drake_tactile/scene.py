@@ -52,7 +52,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Context, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from drake_tactile.config import TASKS, SceneConfig, dump_config
+from drake_tactile.config import SceneConfig, dump_config
+from drake_tactile.tasks import task_spec
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models" / "sdf"
 """Where the SDF models live (``package://drake_tactile/...``)."""
@@ -62,17 +63,6 @@ ARM_JOINTS = ("lwr_joint_1", "lwr_joint_2", "lwr_joint_4")
 PAD_NAMES = ("pad_palm", "pad_finger_1", "pad_finger_2", "pad_finger_3", "pad_finger_4")
 MOUNT_AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 GRASP_FRAME = "grasp_center"
-
-_OBJECT_FILES = {"ball": "ball.sdf", "dumbbell": "dumbbell.sdf"}
-_OBJECT_BODIES = {"ball": ("ball",), "dumbbell": ("held_ball", "swing_ball")}
-
-
-def check_task(task: str) -> str:
-    """Returns ``task`` if known, else raises ``ValueError`` naming the valid ones."""
-    if task not in TASKS:
-        raise ValueError(f"unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
-    return task
-
 
 def model_url(filename: str) -> str:
     """``package://drake_tactile/<filename>``, after checking that the file exists."""
@@ -170,7 +160,7 @@ def build_scene(builder: DiagramBuilder, config: SceneConfig | None = None) -> S
     The arm's actuation input port is left for the caller to connect.
     """
     config = config or SceneConfig()
-    check_task(config.task)
+    spec = task_spec(config.task)
     if not (config.pad_stiffness > 0 and config.pad_damping >= 0 and config.finger_preload > 0):
         raise ValueError("pad_stiffness and finger_preload must be > 0, pad_damping >= 0")
     plant, scene_graph = AddMultibodyPlant(plant_config(config), builder)
@@ -178,12 +168,15 @@ def build_scene(builder: DiagramBuilder, config: SceneConfig | None = None) -> S
     parser.package_map().Add("drake_tactile", str(MODELS_DIR))
     (arm,) = parser.AddModels(url=model_url("lwr3.sdf"))
     (gripper,) = parser.AddModels(url=model_url("tactile_gripper.sdf"))
-    (obj,) = parser.AddModels(url=model_url(_OBJECT_FILES[config.task]))
+    if Path(spec.object_sdf).is_absolute():
+        (obj,) = parser.AddModels(file_name=spec.object_sdf)
+    else:
+        (obj,) = parser.AddModels(url=model_url(spec.object_sdf))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("lwr_link_0", arm), RigidTransform())
     plant.WeldFrames(
         plant.GetFrameByName("flange", arm), plant.GetFrameByName("gripper_palm", gripper), RigidTransform()
     )
-    object_bodies = [plant.GetBodyByName(n, obj) for n in _OBJECT_BODIES[config.task]]
+    object_bodies = [plant.GetBodyByName(n, obj) for n in spec.object_bodies]
     mount_joints = _add_object_mount(plant, gripper, obj, object_bodies[0])
 
     pad_joints = [plant.GetJointByName(n + "_joint", gripper) for n in PAD_NAMES]
@@ -208,7 +201,7 @@ def build_scene(builder: DiagramBuilder, config: SceneConfig | None = None) -> S
         actuator = plant.GetJointActuatorByName(j.name(), gripper)
         actuator.set_controller_gains(PdControllerGains(p=config.pad_stiffness, d=config.pad_damping))
     plant.Finalize()
-    hinge = plant.GetJointByName("hinge", obj) if config.task == "dumbbell" else None
+    hinge = plant.GetJointByName(spec.hinge, obj) if spec.hinge is not None else None
 
     rest = builder.AddNamedSystem(
         "pad_spring_rest", ConstantVectorSource(np.concatenate([pad_rest, np.zeros(len(PAD_NAMES))]))

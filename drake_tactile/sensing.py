@@ -100,6 +100,27 @@ class SensingParams:
     tactile_drift_std: float
 
 
+def with_model_defaults(config: SensingConfig) -> SensingConfig:
+    """A copy of ``config`` with every field left at -1 set to its model's default (the
+    noise scales kept: :func:`resolve_sensing` applies them)."""
+    import dataclasses
+
+    if config.model not in MODELS:
+        raise ValueError(f"unknown sensing.model {config.model!r}; valid: {', '.join(MODELS)}")
+    defaults = IDEAL if config.model == "ideal" else REALISTIC
+    return dataclasses.replace(config, **{k: v for k, v in defaults.items() if getattr(config, k) == -1.0})
+
+
+def canonical_sensing(config: SensingConfig) -> SensingConfig:
+    """A copy of ``config`` with every field that equals its model's default written -1: one
+    form for configs that measure alike, whether a default was left at -1 or written out
+    (the data cache's key)."""
+    import dataclasses
+
+    defaults = IDEAL if config.model == "ideal" else REALISTIC
+    return dataclasses.replace(config, **{k: -1.0 for k, v in defaults.items() if float(getattr(config, k)) == v})
+
+
 def resolve_sensing(config: SensingConfig) -> SensingParams:
     """The model's defaults for fields left at -1, the noise scales applied; checks ranges."""
     if config.model not in MODELS:

@@ -55,7 +55,8 @@ from pydrake.systems.framework import DiagramBuilder, OutputPort
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, LogVectorOutput, Multiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_tactile.config import TASKS, ExperimentConfig
+from drake_tactile.config import ExperimentConfig
+from drake_tactile.tasks import TaskSpec, task_spec
 from drake_tactile.inertial import PayloadRegressor, sphere_pi, theta_from_pi
 from drake_tactile.linear_in_mass import LinearInMassModel
 from drake_tactile.pid import set_pid_integral
@@ -119,7 +120,8 @@ class StrategyParts:
 class StrategySpec:
     name: str
     add: Callable
-    tasks: tuple
+    applies: Callable[[TaskSpec], bool]
+    """Whether it applies to a task (by the task's spec)."""
     needs: tuple
     """Fields of :class:`Models` it needs trained."""
     estimates_mass: bool
@@ -140,12 +142,16 @@ class StrategySpec:
 REGISTRY: dict[str, StrategySpec] = {}
 
 
-def strategy(name: str, *, tasks=TASKS, needs=(), estimates_mass=False, integral=False, label=None,
+def _always(spec: TaskSpec) -> bool:
+    return True
+
+
+def strategy(name: str, *, applies=_always, needs=(), estimates_mass=False, integral=False, label=None,
              color="k", linestyle="-", cost_hint=1.0, sensitivity=None):
     """Registers ``add_<name>(builder, station, ctx) -> StrategyParts`` under ``name``."""
 
     def register(add):
-        REGISTRY[name] = StrategySpec(name, add, tuple(tasks), tuple(needs), estimates_mass, integral,
+        REGISTRY[name] = StrategySpec(name, add, applies, tuple(needs), estimates_mass, integral,
                                       label or name, color, linestyle, float(cost_hint), sensitivity)
         return add
 
@@ -158,14 +164,15 @@ def check_strategy(name: str, task: str | None = None) -> StrategySpec:
     if name not in REGISTRY:
         raise ValueError(f"unknown strategy {name!r}; valid strategies: {', '.join(REGISTRY)}")
     spec = REGISTRY[name]
-    if task is not None and task not in spec.tasks:
-        raise ValueError(f"strategy {name!r} does not apply to task {task!r} (only {', '.join(spec.tasks)})")
+    if task is not None and not spec.applies(task_spec(task)):
+        raise ValueError(f"strategy {name!r} does not apply to task {task!r}")
     return spec
 
 
 def strategies_for(task: str) -> list[str]:
     """The registered strategies that apply to ``task``, in registration order."""
-    return [name for name, spec in REGISTRY.items() if task in spec.tasks]
+    t = task_spec(task)
+    return [name for name, spec in REGISTRY.items() if spec.applies(t)]
 
 
 # ----------------------------------------------------------------------------- strategies
@@ -185,7 +192,7 @@ def _planned_torque_map(builder, ctx):
     return tmap
 
 
-@strategy("fixed_mass", tasks=("ball",), needs=("torque",), label="fixed mass", color="tab:orange", linestyle="-.",
+@strategy("fixed_mass", applies=lambda task: task.fixed_mass, needs=("torque",), label="fixed mass", color="tab:orange", linestyle="-.",
           cost_hint=0.14)
 def add_fixed_mass(builder, station, ctx):
     tmap = _planned_torque_map(builder, ctx)
@@ -312,7 +319,7 @@ def add_inertial(builder, station, ctx):
     omega = np.array([mb.omega_mass] + [mb.omega_shape] * 9)
     est = builder.AddNamedSystem("inertial_ekf", InertialParameterEstimator(
         reg, time_step=dt, tau_var=tau_var, Omega=omega, iterations=mb.iterations,
-        outlier_nis=mb.outlier_nis if mb.outlier_nis > 0 else None, prefilter_hz=mb.prefilter_for(sensing.acceleration_cutoff_hz)))
+        outlier_nis=mb.outlier_nis if mb.outlier_nis > 0 else None, prefilter_hz=mb.prefilter_hz))
     builder.Connect(station.GetOutputPort("arm.sample"), est.x_port)
     builder.Connect(station.GetOutputPort("arm.torque_measured"), est.tau_port)
     ff = builder.AddNamedSystem("inertial_feedforward", make_planned_inertial_feedforward(reg, ctx.x_desired, dt))
@@ -337,7 +344,7 @@ def add_tactile_physics(builder, station, ctx):
                              force_model_std=c.model_based.force_model_std)
     k = c.kalman
     est = builder.AddNamedSystem("tactile_physics_kalman", TactilePhysicsMassEstimator(
-        physics, time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega, prefilter_hz=c.model_based.prefilter_for(station.sensing.acceleration_cutoff_hz)))
+        physics, time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega, prefilter_hz=c.model_based.prefilter_hz))
     builder.Connect(station.GetOutputPort("arm.sample"), est.x_port)
     builder.Connect(station.GetOutputPort("tactile.s"), est.s_port)
     # Feed-forward: Drake's inverse dynamics with a ball of mass m_hat at the grasp centre.
@@ -420,7 +427,7 @@ def build_test_rig(strategy_name: str, config: ExperimentConfig, jt: JointTrajec
     desired = builder.AddNamedSystem("desired", TrajectorySource(jt.traj, output_derivative_order=2))
     desired_qv = builder.AddNamedSystem("desired_state", Demultiplexer([2 * n, n]))
     builder.Connect(desired.get_output_port(), desired_qv.get_input_port())
-    fraction = config.control.feedback_fraction_for(config.task)
+    fraction = config.control.feedback_fraction
     kp, kd = fraction * np.asarray(config.pid.kp), fraction * np.asarray(config.pid.kd)
     ki = fraction * np.asarray(config.pid.ki) if spec.integral else None
     composite = add_composite_controller(builder, kp=kp, kd=kd, ki=ki, name="feedback", n=n)

@@ -244,7 +244,7 @@ def data_requests(config: ExperimentConfig) -> list[tuple]:
     lc = config.learning
     sets = []
     if wanted & {"torque", "sensor"}:
-        labelled = [lc.m1, lc.m2_for(config.task)]
+        labelled = [lc.m1, lc.m2]
         for kind in ("torque", "sensor"):
             if kind in wanted:
                 sets.append((labelled, lc.excited_copies(kind)))

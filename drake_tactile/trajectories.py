@@ -1,22 +1,8 @@
-"""Desired hand paths, their timing, inverse kinematics and joint splines (paper 6.3).
+"""A task's trajectories: their names, inverse kinematics and joint splines (paper 6.3).
 
-Tasks and their trajectories (see :class:`~drake_tactile.config.TrajectoryConfig`):
-
-* ``ball``: a figure-8 in the vertical plane x = 0.55 m in front of the robot, traversed once
-  in ``motion_steps`` (5000) steps of 1 ms. A trajectory is named by its size scale s (the
-  paper's 0.9, 0.95, 1.0 of the big eight, alias small/medium/big); the eight is scaled
-  about its crossing point.
-* ``dumbbell``: the hand swings along a horizontal line parallel to world x (y = 0.2 m) for
-  two periods in 5000 steps, then holds still for 1000 steps. A trajectory is named by the
-  line's height z [m] (0.45, 0.55, 0.65, alias low/middle/high).
-
-Timing: the path parameter follows the one-peak sinusoidal profile
-sigma(tau) = tau - sin(2 pi tau)/(2 pi), tau = t/T, whose rate (1 - cos 2 pi tau) has one
-peak at T/2 and, with its derivative, vanishes at both ends: every motion starts and ends
-at rest (zero velocity and acceleration). For the eight, sigma is the fraction of arc length,
-so the hand *speed* has exactly one peak. For the line, sigma is the fraction of the swing's
-phase (phi = 2 pi periods sigma), so the *phase rate* has one peak while the hand reverses
-at the turning points.
+A task's hand paths (drake_tactile/paths.py: the timing and the two path families) and
+its trajectories come from its ``TaskSpec`` (drake_tactile/tasks.py); a trajectory is named by
+a number (the ball's eight size scale, the dumbbell's line height).
 
 Joint trajectory: damped-least-squares IK of the grasp frame's origin (3-D position, three
 joints) on the scene's plant at every control step, elbow-bent branch, warm-started from
@@ -40,14 +26,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_tactile.scene import check_task  # noqa: F401  (re-exported)
 from drake_tactile.config import ExcitationConfig, SceneConfig, TrajectoryConfig, dump_config
-
-TRAJECTORY_ALIASES = {
-    "ball": {"small": 0.9, "medium": 0.95, "big": 1.0},
-    "dumbbell": {"low": 0.45, "middle": 0.55, "high": 0.65},
-}
-"""The paper's three trajectories per task, by name (the defaults of TrajectoryConfig)."""
+from drake_tactile.paths import HandPath
+from drake_tactile.tasks import task_spec
 
 
 class WorkspaceError(ValueError):
@@ -55,29 +36,21 @@ class WorkspaceError(ValueError):
 
 
 def trajectory_names(task: str, config: TrajectoryConfig | None = None) -> list[float]:
-    """The task's three trajectories (sizes or heights), as in the paper's test set."""
-    config = config or TrajectoryConfig()
-    check_task(task)
-    return list(config.ball_sizes if task == "ball" else config.dumbbell_heights)
+    """The task's test trajectories (the paper's three: sizes or heights)."""
+    return list(task_spec(task).trajectories(config or TrajectoryConfig()))
 
 
 def training_trajectories(task: str, config: TrajectoryConfig | None = None) -> list[float]:
-    """The two extremal trajectories, used for training (paper 6.3)."""
+    """The two extremal test trajectories, used for training (paper 6.3)."""
     names = sorted(trajectory_names(task, config))
     return [names[0], names[-1]]
 
 
-VALIDATION_TRAJECTORIES = {"ball": [0.925], "dumbbell": [0.5]}
-"""Each task's default validation trajectory: neither a training nor a test trajectory
-(between the lower training one and the middle test one; reachable, like them). Defaults
-chosen from experiment results are tuned on it, never on the test set."""
-
-
 def validation_trajectories(task: str, config: TrajectoryConfig | None = None) -> list[float]:
-    """The task's default validation trajectories (:data:`VALIDATION_TRAJECTORIES`); a
-    ``ValueError`` if ``config`` makes one of them a test trajectory."""
-    check_task(task)
-    names = list(VALIDATION_TRAJECTORIES[task])
+    """The task's default validation trajectories (its ``TaskSpec.validation``: neither
+    training nor test; defaults chosen from experiment results are tuned on them, never on
+    the test set); a ``ValueError`` if ``config`` makes one of them a test trajectory."""
+    names = list(task_spec(task).validation)
     clash = sorted(set(names) & set(trajectory_names(task, config)))
     if clash:
         raise ValueError(f"the default {task} validation trajectories {clash} are test trajectories of this "
@@ -86,151 +59,38 @@ def validation_trajectories(task: str, config: TrajectoryConfig | None = None) -
 
 
 def parse_trajectory(task: str, spec, config: TrajectoryConfig | None = None) -> float:
-    """A trajectory spec (a number, or the alias small/medium/big, low/middle/high) as its
-    number: the size scale (ball) or the line height [m] (dumbbell)."""
-    check_task(task)
-    aliases = TRAJECTORY_ALIASES[task]
-    what = "size scale of the big eight" if task == "ball" else "line height z [m]"
+    """A trajectory spec (a number, or one of the task's aliases, e.g. small/medium/big) as
+    its number (the ball's size scale, the dumbbell's line height [m], ...)."""
+    t = task_spec(task)
     if isinstance(spec, str):
         key = spec.strip().lower()
-        if key in aliases:
-            return float(aliases[key])
+        if key in t.aliases:
+            return float(t.aliases[key])
         try:
             spec = float(key)
         except ValueError:
-            valid = ", ".join(f"{k} ({v})" for k, v in aliases.items())
+            valid = ", ".join(f"{k} ({v})" for k, v in t.aliases.items())
             raise ValueError(
-                f"unknown {task} trajectory {spec!r}; valid: {valid}, or any positive number "
-                f"(the {what})"
+                f"unknown {task} trajectory {spec!r}; valid: {valid}{', or' if valid else ''} any"
+                f"{' positive' if t.positive_names else ''} number (the {t.name_meaning})"
             ) from None
     value = float(spec)
-    if not np.isfinite(value) or (task == "ball" and value <= 0):
-        raise ValueError(f"invalid {task} trajectory {spec!r}: the {what} must be finite" + (" and > 0" if task == "ball" else ""))
+    if not np.isfinite(value) or (t.positive_names and value <= 0):
+        raise ValueError(f"invalid {task} trajectory {spec!r}: the {t.name_meaning} must be finite"
+                         + (" and > 0" if t.positive_names else ""))
     return value
 
 
 def trajectory_label(task: str, name: float) -> str:
-    """A trajectory's name for people: ``eight x0.95`` (the ball's figure-8 at that size
-    scale) or ``line z=0.55 m`` (the dumbbell's swing line at that height)."""
-    check_task(task)
-    return f"eight x{float(name):g}" if task == "ball" else f"line z={float(name):g} m"
-
-
-# --------------------------------------------------------------------------- timing
-
-
-def speed_profile(tau):
-    """sigma(tau) = tau - sin(2 pi tau)/(2 pi) and its first two derivatives w.r.t. tau."""
-    tau = np.asarray(tau, dtype=float)
-    w = 2.0 * np.pi
-    return tau - np.sin(w * tau) / w, 1.0 - np.cos(w * tau), w * np.sin(w * tau)
-
-
-# --------------------------------------------------------------------------- paths
-
-
-@dataclass
-class HandPath:
-    """A desired hand path sampled at every control step k = 0..N (N = motion + hold steps)."""
-
-    task: str
-    name: float
-    t: np.ndarray
-    """(N+1,) times [s]."""
-    p: np.ndarray
-    """(N+1, 3) hand position (grasp frame origin) in world [m]."""
-    v: np.ndarray
-    """(N+1, 3) hand velocity [m/s] (analytic)."""
-    a: np.ndarray
-    """(N+1, 3) hand acceleration [m/s^2] (analytic)."""
-    path_rate: np.ndarray
-    """(N+1,) d sigma / dt, the one-peak profile's rate [1/s]."""
-
-    @property
-    def peak_speed(self) -> float:
-        return float(np.max(np.linalg.norm(self.v, axis=1)))
-
-    @property
-    def peak_acceleration(self) -> float:
-        return float(np.max(np.linalg.norm(self.a, axis=1)))
-
-
-def _time_grid(config: TrajectoryConfig, hold_steps: int):
-    n_motion = int(config.motion_steps)
-    if n_motion < 2:
-        raise ValueError("motion_steps must be >= 2")
-    n = n_motion + int(hold_steps)
-    t = np.arange(n + 1) * config.time_step
-    T = n_motion * config.time_step
-    tau = np.clip(t / T, 0.0, 1.0)
-    sigma, dsigma, ddsigma = speed_profile(tau)
-    moving = t <= T
-    return t, T, sigma, np.where(moving, dsigma / T, 0.0), np.where(moving, ddsigma / T**2, 0.0)
-
-
-def _eight_curve(u, c, W, H):
-    """Gerono-type eight: position, d/du, d2/du2 (each (len(u), 3))."""
-    u = np.asarray(u, dtype=float)
-    one, zero = np.ones_like(u), np.zeros_like(u)
-    p = np.stack([c[0] * one, c[1] + W * np.sin(2 * u), c[2] + H * np.sin(u)], axis=1)
-    dp = np.stack([zero, 2 * W * np.cos(2 * u), H * np.cos(u)], axis=1)
-    ddp = np.stack([zero, -4 * W * np.sin(2 * u), -H * np.sin(u)], axis=1)
-    return p, dp, ddp
-
-
-def eight_path(scale: float, config: TrajectoryConfig | None = None) -> HandPath:
-    """The ball task's figure-8 at ``scale`` of the big eight, traversed once at constant
-    arc-length fraction sigma(t) (one-peak speed)."""
-    config = config or TrajectoryConfig()
-    ec = config.eight
-    scale = parse_trajectory("ball", scale, config)
-    c, W, H = np.asarray(ec.center, dtype=float), scale * ec.half_width, scale * ec.half_height
-    t, T, sigma, dsigma, ddsigma = _time_grid(config, config.ball_hold_steps)
-    # Arc length s(u) on a fine grid (Simpson's rule per cell), inverted by interpolation.
-    n_grid = 40000
-    u_grid = ec.start_phase + np.linspace(0.0, 2 * np.pi, n_grid + 1)
-    um = 0.5 * (u_grid[:-1] + u_grid[1:])
-    speed = lambda u: np.linalg.norm(_eight_curve(u, c, W, H)[1], axis=1)  # noqa: E731
-    cell = (u_grid[1] - u_grid[0]) / 6.0 * (speed(u_grid[:-1]) + 4 * speed(um) + speed(u_grid[1:]))
-    s_grid = np.concatenate([[0.0], np.cumsum(cell)])
-    L = s_grid[-1]
-    from scipy.interpolate import CubicSpline
-
-    u_of_s = CubicSpline(s_grid, u_grid)
-    s = L * sigma
-    u = u_of_s(s)
-    p, dp, ddp = _eight_curve(u, c, W, H)
-    norm_dp = np.linalg.norm(dp, axis=1)
-    sdot, sddot = L * dsigma, L * ddsigma
-    udot = sdot / norm_dp
-    uddot = sddot / norm_dp - udot**2 * np.einsum("ij,ij->i", dp, ddp) / norm_dp**2
-    v = dp * udot[:, None]
-    a = ddp * (udot**2)[:, None] + dp * uddot[:, None]
-    return HandPath("ball", scale, t, p, v, a, dsigma)
-
-
-def line_path(height: float, config: TrajectoryConfig | None = None) -> HandPath:
-    """The dumbbell task's horizontal swing at height z = ``height``: two periods of
-    x = x_c + A sin(phi), phi = 2 pi periods sigma(t), then a hold."""
-    config = config or TrajectoryConfig()
-    lc = config.line
-    z = parse_trajectory("dumbbell", height, config)
-    t, T, sigma, dsigma, ddsigma = _time_grid(config, config.dumbbell_hold_steps)
-    k = 2 * np.pi * lc.periods
-    phi, dphi, ddphi = k * sigma, k * dsigma, k * ddsigma
-    n = t.size
-    p = np.stack([lc.x_center + lc.amplitude * np.sin(phi), np.full(n, lc.y), np.full(n, z)], axis=1)
-    v = np.zeros_like(p)
-    a = np.zeros_like(p)
-    v[:, 0] = lc.amplitude * np.cos(phi) * dphi
-    a[:, 0] = lc.amplitude * (np.cos(phi) * ddphi - np.sin(phi) * dphi**2)
-    return HandPath("dumbbell", z, t, p, v, a, dsigma)
+    """A trajectory's name for people (its task's ``TaskSpec.label``): ``eight x0.95`` (the
+    ball's figure-8 at that size scale), ``line z=0.55 m`` (the dumbbell's swing line)."""
+    return task_spec(task).label(name)
 
 
 def hand_path(task: str, name, config: TrajectoryConfig | None = None) -> HandPath:
-    """The desired hand path of ``task``'s trajectory ``name`` (size scale or height)."""
-    check_task(task)
-    return eight_path(name, config) if task == "ball" else line_path(name, config)
+    """The desired hand path of ``task``'s trajectory ``name`` (its ``TaskSpec.path``)."""
+    config = config or TrajectoryConfig()
+    return task_spec(task).path(parse_trajectory(task, name, config), config)
 
 
 # --------------------------------------------------------------------------- IK
@@ -293,7 +153,7 @@ def _kinematics_cached(scene_yaml: str, task: str) -> ArmKinematics:
 
 def arm_kinematics(task: str = "ball") -> ArmKinematics:
     """The (cached) IK plant; its kinematics do not depend on the held object."""
-    check_task(task)
+    task_spec(task)
     return _kinematics_cached(dump_config(SceneConfig(task=task)), task)
 
 
@@ -395,7 +255,6 @@ def joint_trajectory(task: str, name, config: TrajectoryConfig | None = None) ->
     """The IK'd, splined joint trajectory of ``task``'s trajectory ``name`` (memoised per
     process; ~0.3-0.5 s to compute). Raises WorkspaceError for a path the arm cannot follow."""
     config = config or TrajectoryConfig()
-    check_task(task)
     value = parse_trajectory(task, name, config)
     key = (task, value, dump_config(config))
     if key not in _JT_CACHE:

@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 from drake_tactile.cli import checking, run
+from drake_tactile.tasks import task_info
 from drake_tactile.claims import CLAIMS, c2_over_replicates, cell_config, evaluate_claims, with_pushes
 
 REPO = Path(__file__).resolve().parent.parent
@@ -69,14 +70,16 @@ def _settle(row: dict) -> str:
 
 
 def figures_table(name: str, metrics: dict) -> list[str]:
-    """Per strategy: hand RMSE [mm] (dumbbell: last 2000 steps) and the mass nMSE (prior
-    excluded; dumbbell: first / last 2000 steps) per trajectory, means over trials."""
+    """Per strategy: hand RMSE [mm] (a tail-scored task such as the dumbbell: last 2000 steps)
+    and the mass nMSE (prior excluded; tail-scored: first / last 2000 steps) per trajectory,
+    means over trials."""
     rows = [r for r in metrics["summary"]]
     trajs = sorted({r["trajectory"] for r in rows})
-    dumbbell = metrics["task"] == "dumbbell"
+    info = task_info(metrics)
+    dumbbell = info["tail_scored"]
     rmse_key = "ee_tracking_rmse_last2000_m" if dumbbell else "ee_tracking_rmse_m"
     trials = max((r["trials"] for r in rows), default=0)
-    head = (f"| {name}: {metrics['task']} {'lines' if dumbbell else 'eights'} "
+    head = (f"| {name}: {metrics['task']} {info['trajectory_kind']}s "
             f"{' / '.join(f'{t:g}' for t in trajs)} ({metrics.get('split', 'test')}, {trials} trials) | hand RMSE [mm]"
             f"{' last 2000 steps' if dumbbell else ''} | mass nMSE{' first, last 2000 steps' if dumbbell else ''} | "
             "mass settles [s] (mean over trials that settle) |")

@@ -23,7 +23,8 @@ if __name__ == "__main__":
     preload_fast_allocator()  # re-executes on a faster malloc if one is installed, before the heavy imports
 
 from drake_tactile.cli import checking, run  # noqa: E402
-from drake_tactile.config import TASKS, add_config_arguments, config_from_args  # noqa: E402
+from drake_tactile.config import add_config_arguments, config_from_args  # noqa: E402
+from drake_tactile.tasks import task_names  # noqa: E402
 from drake_tactile.data import DEFAULT_CACHE_DIR, collect  # noqa: E402
 from drake_tactile.experiment import collection_configs, resolve  # noqa: E402
 from drake_tactile.trajectories import joint_trajectory, parse_trajectory  # noqa: E402
@@ -49,7 +50,7 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", required=True, help=f"one of: {', '.join(TASKS)}")
+    p.add_argument("--task", required=True, help=f"one of: {', '.join(task_names())}")
     p.add_argument("--masses", required=True, help="comma list or start:stop:step")
     p.add_argument("--trajectories", default=None,
                    help="comma list (ball: size scales or small/medium/big; dumbbell: heights or low/middle/high); "

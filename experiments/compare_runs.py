@@ -20,12 +20,20 @@ import numpy as np
 from drake_tactile.cli import run
 from drake_tactile.metrics import TAIL, mass_metrics, mass_var_floor, tracking_metrics
 
-M_RANGE = {"ball": (0.005, 0.03), "dumbbell": (0.005, 0.06)}
+def labelled_masses(run: Path, task: str) -> tuple[float, float]:
+    """(m1, m2) of the run's resolved config.yaml (the task's defaults where it left -1)."""
+    import yaml
+
+    from drake_tactile.tasks import task_spec
+
+    learning = (yaml.safe_load((run / "config.yaml").read_text()) or {}).get("learning", {})
+    m1, m2 = float(learning.get("m1", 0.005)), float(learning.get("m2", -1))
+    return m1, (m2 if m2 > 0 else task_spec(task).m2)
 
 
 def figures(run: Path) -> dict:
     metrics = json.loads((run / "metrics.json").read_text())
-    m1, m2 = M_RANGE[metrics["task"]]
+    m1, m2 = labelled_masses(run, metrics["task"])
     out: dict = {}
     for r in metrics["trials"]:
         if r.get("status", "ok") != "ok":

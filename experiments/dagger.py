@@ -27,7 +27,8 @@ import time
 from pathlib import Path
 
 from drake_tactile.cli import checking, run
-from drake_tactile.config import TASKS, add_config_arguments, apply_cli_overrides, config_from_args
+from drake_tactile.config import add_config_arguments, apply_cli_overrides, config_from_args
+from drake_tactile.tasks import task_names
 from drake_tactile.dagger import run_study
 from drake_tactile.experiment import resolve
 
@@ -40,7 +41,7 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", choices=TASKS, default="dumbbell", help="dumbbell (default) or ball")
+    p.add_argument("--task", choices=task_names(), default="dumbbell", help="dumbbell (default) or ball")
     p.add_argument("--rounds", type=int, default=3, help="DAgger rounds after the paper's map (default 3)")
     p.add_argument("--trials", type=int, help="trials per trajectory (default: the config's)")
     p.add_argument("--out", help="output folder (default results/dagger_<task>/)")

@@ -20,7 +20,8 @@ import json
 import sys
 
 from drake_tactile.cli import run
-from drake_tactile.config import TASKS, add_config_arguments, config_from_args
+from drake_tactile.config import add_config_arguments, config_from_args
+from drake_tactile.tasks import task_names
 from drake_tactile.experiment import resolve
 from drake_tactile.inspection import grip_limit
 from drake_tactile.trajectories import joint_trajectory
@@ -35,7 +36,7 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", choices=TASKS, default="ball")
+    p.add_argument("--task", choices=task_names(), default="ball")
     p.add_argument("--mass", type=float, default=0.03)
     add_config_arguments(p)
     args = p.parse_args(argv)

@@ -43,7 +43,7 @@ def _main(argv) -> int:
         masses = [float(m) for m in args.masses.split(",")]
     models, _ = prepare_models(cfg)
     out = {"task": cfg.task, "inertia_ratio": {}, "sensor_gain_ratio": {}}
-    m1, m2 = cfg.learning.m1, cfg.learning.m2_for(cfg.task)
+    m1, m2 = cfg.learning.m1, cfg.learning.m2
     for m, reg in ((m1, models.torque.reg1), (m2, models.torque.reg2)):
         for tr in cfg.test_trajectories:
             r = inertia_identification(cfg, reg, m, tr)

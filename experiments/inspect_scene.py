@@ -12,7 +12,8 @@ import json
 import sys
 
 from drake_tactile.cli import checking, run
-from drake_tactile.config import TASKS, add_config_arguments, config_from_args
+from drake_tactile.config import add_config_arguments, config_from_args
+from drake_tactile.tasks import task_names
 from drake_tactile.experiment import resolve
 from drake_tactile.inspection import InspectionConfig, inspect_scene
 
@@ -23,7 +24,7 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--task", choices=TASKS, default="ball")
+    parser.add_argument("--task", choices=task_names(), default="ball")
     parser.add_argument("--json", action="store_true", help="end with one JSON object on the last line")
     add_config_arguments(parser)
     args = parser.parse_args(argv)

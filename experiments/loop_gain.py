@@ -28,7 +28,8 @@ import numpy as np
 
 from drake_tactile.artifacts import atomic_write, atomic_write_text, strict_json_dumps
 from drake_tactile.cli import checking, run
-from drake_tactile.config import TASKS, add_config_arguments, config_from_args
+from drake_tactile.config import add_config_arguments, config_from_args
+from drake_tactile.tasks import task_names
 from drake_tactile.experiment import prepare_models, resolve
 from drake_tactile.loop_gain import analyse_trial, summarize_analysis
 from drake_tactile.plots import plot_loop_gain
@@ -43,7 +44,7 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", choices=TASKS, default="dumbbell")
+    p.add_argument("--task", choices=task_names(), default="dumbbell")
     p.add_argument("--strategy", default="direct")
     p.add_argument("--trajectory", type=float, help="default: the task's middle test trajectory")
     p.add_argument("--trial", type=int, default=0)

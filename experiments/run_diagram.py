@@ -29,7 +29,8 @@ from pathlib import Path
 
 from drake_tactile.artifacts import check_results_target
 from drake_tactile.cli import checking, run
-from drake_tactile.config import TASKS, add_config_arguments, apply_cli_overrides, config_from_args, dump_config
+from drake_tactile.config import add_config_arguments, apply_cli_overrides, config_from_args, dump_config
+from drake_tactile.tasks import task_names
 from drake_tactile.experiment import defaults_applied, resolve, run_experiment, summary_table
 
 REPO = Path(__file__).resolve().parent.parent
@@ -41,7 +42,7 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", choices=TASKS, default=None, help="ball (default) or dumbbell")
+    p.add_argument("--task", choices=task_names(), default=None, help="ball (default) or dumbbell")
     add_config_arguments(p)
     p.add_argument("--strategies", help="comma-separated subset of the strategies")
     p.add_argument("--trials", type=int, help="trials per strategy and trajectory (default 3)")
@@ -82,7 +83,7 @@ def _main(argv) -> int:
             from drake_tactile.trajectories import trajectory_names
 
             config.test_trajectories = trajectory_names(config.task, config.trajectory)[-1:]
-        config = resolve(config)
+        given, config = config, resolve(config)
         default_out = config.task if config.split == "test" else f"{config.task}_{config.split}"
         out = Path(args.out) if args.out else REPO / "results" / default_out
         if not args.check:
@@ -94,10 +95,10 @@ def _main(argv) -> int:
                              f"({', '.join(config.strategies)})")
     if args.check:
         print(dump_config(config), end="")
-        print("\n".join(f"# {note}" for note in defaults_applied(config)))
+        print("\n".join(f"# {note}" for note in defaults_applied(given, config)))
         return 0
     t0 = time.perf_counter()
-    metrics = run_experiment(config, out, export_diagrams=REPO / "diagrams" if args.export_diagrams else None,
+    metrics = run_experiment(given, out, export_diagrams=REPO / "diagrams" if args.export_diagrams else None,
                              replay=replay)
     print(summary_table(metrics))
     print(f"results in {out} ({time.perf_counter() - t0:.1f} s)")

@@ -40,7 +40,8 @@ import sys
 import time
 
 from drake_tactile.cli import InputError, checking, run
-from drake_tactile.config import TASKS, ExperimentConfig, apply_cli_overrides, load_config
+from drake_tactile.config import ExperimentConfig, apply_cli_overrides, load_config
+from drake_tactile.tasks import task_names
 from drake_tactile.sweep import UNITS, check_scheduler, make_cells, parse_grid, run_sweep, unfinished
 
 
@@ -50,7 +51,7 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", choices=TASKS, required=True)
+    p.add_argument("--task", choices=task_names(), required=True)
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="a grid axis (repeat for more axes)")
     p.add_argument("--seeds", type=int, default=1, help="seeds per grid combination (default 1)")

@@ -295,7 +295,8 @@ def test_yaml_strings_become_floats_in_lists_too():
 def test_the_defaults_a_run_uses_are_listed(capsys):
     assert tool("run_diagram").main(["--task", "dumbbell", "--check"]) == 0
     out = capsys.readouterr().out
-    assert "# schedule = linear from 0 to 0.06" in out and "# control.feedback_fraction = 0.04 (task default)" in out
+    assert "# schedule.end = 0.06 (default)" in out and "# control.feedback_fraction = 0.04 (default)" in out
+    assert "# sensing.torque_noise_std = 0.0001 (default)" in out and "# learning.m2 = 0.06 (default)" in out
 
 
 # ----------------------------------------------------------------------------- property-based

@@ -38,4 +38,4 @@ def test_excited_copies_per_map():
     assert cfg.learning.torque_excited_copies == -1  # the caller's config is left as it was
     lc.sensor_excited_copies = -2
     with pytest.raises(ValueError, match="sensor_excited_copies"):
-        lc.with_task_defaults("ball").excited_copies("sensor")
+        lc.with_task_defaults({"sensor": 2}).excited_copies("sensor")

@@ -44,7 +44,7 @@ def test_push_moves_the_hand_off_the_path(runs):
     arm = [0, 1, 2]
     k_on = 100
     J = kin.jacobian(tr1["q"][k_on][arm].astype(float))
-    K = np.diag(cfg.control.feedback_fraction_for("ball") * np.asarray(cfg.pid.kp))
+    K = np.diag(cfg.control.feedback_fraction * np.asarray(cfg.pid.kp))
     dp = np.linalg.norm(J @ np.linalg.solve(K, J.T @ F))
     assert dev[:99].max() < 1e-9  # identical before the push
     assert 0.5 * dp < dev[100:300].max() < 2.5 * dp, (dev.max(), dp)  # a lightly damped step response

@@ -26,7 +26,7 @@ def _check(result):
     assert result["static_force_balance_rel_err"] <= 0.02
     assert result["step_cost_us"] > 0
     if result["task"] == "dumbbell":
-        assert result["dumbbell_hinge_swing_rad"] > 0.2
+        assert result["hinge_swing_rad"] > 0.2
 
 
 @pytest.mark.parametrize("task", ["ball", "dumbbell"])

@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 
 from drake_tactile.config import TrajectoryConfig
+from drake_tactile.paths import speed_profile
 from drake_tactile.trajectories import (
     WorkspaceError,
     arm_kinematics,
     hand_path,
     joint_trajectory,
     parse_trajectory,
-    speed_profile,
     training_trajectories,
 )
 
