@@ -49,6 +49,16 @@ class StructuredDirectModel:
         """Cutoff of the first-order low-pass on the readings' backward difference (0: none)."""
         self._physics = TactilePhysics(scene_config)
 
+    def __getstate__(self):
+        # The tactile physics' private plant does not pickle (worker processes): rebuilt on load.
+        state = dict(self.__dict__)
+        del state["_physics"]
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._physics = TactilePhysics(self.scene_config)
+
     @property
     def rate_pole(self) -> float:
         """a of the rate filter y_k = a y_{k-1} + (1 - a) (s_k - s_{k-1}) / dt (0: no filter)."""

@@ -111,3 +111,13 @@ def test_the_planned_feedforward_alone(scene):
         expected = model.arm.predict(X[k])[0] + model.tactile_matrix(X[k, :3]) @ (s[k] + model.rate_weight * rate)
         np.testing.assert_allclose(system.GetOutputPort("tau").Eval(ctx), expected, rtol=1e-9, atol=1e-12)
         ctx.SetDiscreteState(system.EvalUniquePeriodicDiscreteUpdate(ctx))
+
+
+def test_the_model_pickles_for_worker_processes():
+    import pickle
+
+    model = StructuredDirectModel(AffineArm(3), SceneConfig(task="dumbbell"), rate_cutoff_hz=50.0)
+    back = pickle.loads(pickle.dumps(model))
+    q = np.array([0.1, 0.3, 1.4])
+    np.testing.assert_array_equal(back.tactile_matrix(q), model.tactile_matrix(q))
+    assert (back.rate_weight, back.rate_pole) == (model.rate_weight, model.rate_pole)
