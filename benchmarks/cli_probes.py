@@ -171,7 +171,7 @@ def probe_sweep_scheduler(P: Probes):
         port = s.getsockname()[1]
     code, err, wall = P.run(f"{P.tool('sweep')} --task ball --grid trials=1 --scheduler tcp://127.0.0.1:{port} "
                             f"--out {P.scratch}/sw2", timeout=120)
-    return (f"sweep.py --scheduler tcp://127.0.0.1:PORT (nothing listening)", code, last_line(err),
+    return ("sweep.py --scheduler tcp://127.0.0.1:PORT (nothing listening)", code, last_line(err),
             one_line_error(code, err) and wall < 15, f"{wall:.1f} s")
 
 

@@ -33,7 +33,8 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_tactile.config import ExperimentConfig
-from drake_tactile.experiment import mass_schedule, resolve
+from drake_tactile.resolve import resolve
+from drake_tactile.trials import mass_schedule
 from drake_tactile.simulation import run_trial
 from drake_tactile.station import make_station
 from drake_tactile.trajectories import joint_trajectory

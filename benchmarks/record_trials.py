@@ -20,7 +20,9 @@ import argparse
 import numpy as np
 
 from drake_tactile.config import ExperimentConfig, apply_cli_overrides
-from drake_tactile.experiment import prepare_models, resolve, run_test_trial
+from drake_tactile.models import prepare_models
+from drake_tactile.resolve import resolve
+from drake_tactile.trials import run_test_trial
 
 METRICS = ("ee_tracking_rmse_m", "ee_tracking_max_m", "torque_rmse_vs_oracle", "mass_nmse")
 

@@ -37,7 +37,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from drake_tactile.config import ExperimentConfig, apply_cli_overrides
-from drake_tactile.experiment import mass_schedule, prepare_models, resolve
+from drake_tactile.models import prepare_models
+from drake_tactile.resolve import resolve
+from drake_tactile.trials import mass_schedule
 from drake_tactile.simulation import run_trial
 from drake_tactile.station import make_station
 from drake_tactile.strategies import build_test_rig, reset_rig

@@ -29,7 +29,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_tactile.config import ExperimentConfig, apply_cli_overrides
-from drake_tactile.experiment import mass_schedule, prepare_models, resolve
+from drake_tactile.models import prepare_models
+from drake_tactile.resolve import resolve
+from drake_tactile.trials import mass_schedule
 from drake_tactile.pid import hold_torque
 from drake_tactile.scene import build_scene, set_object_mass, settled_state
 from drake_tactile.simulation import run_trial

@@ -28,6 +28,7 @@ complete new run in ``.<name>.tmp-*`` and the old one in ``.<name>.old-*``; the 
 from __future__ import annotations
 
 import ctypes
+import platform
 import ctypes.util
 import errno
 import hashlib
@@ -51,6 +52,7 @@ __all__ = [
     "atomic_write_bytes",
     "atomic_write_text",
     "git_commit",
+    "versions",
     "file_sha256",
     "strict_json_dumps",
     "to_strict_json",
@@ -74,6 +76,22 @@ def git_commit() -> str:
                               capture_output=True, text=True, timeout=5).stdout.strip() or "unknown"
     except Exception:  # noqa: BLE001 - provenance only
         return "unknown"
+
+
+def versions() -> dict:
+    """The interpreter, Drake, numpy and the allocator a run used (provenance)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    import numpy
+
+    from drake_tactile.allocator import active_allocator
+
+    try:
+        drake = version("drake")
+    except PackageNotFoundError:  # a pydrake built from source
+        drake = "unknown"
+    return {"python": platform.python_version(), "drake": drake,
+            "numpy": numpy.__version__, "allocator": active_allocator()}
 
 
 # --------------------------------------------------------------------------- JSON

@@ -178,7 +178,7 @@ def analyse_trial(config, models, strategy: str, trajectory: float, trial: int =
     without one; ``support``: the smallest over outputs of the largest receptive-field
     activation at the query) and the pads' physical d tau / d s, and the Nyquist loop gains
     of both. Returns arrays by name (the traces' ``tau`` included)."""
-    from drake_tactile.experiment import mass_schedule, trial_seed
+    from drake_tactile.trials import mass_schedule, trial_seed
     from drake_tactile.simulation import run_trial
     from drake_tactile.strategies import build_test_rig, reset_rig
     from drake_tactile.trajectories import joint_trajectory

@@ -202,3 +202,13 @@ def push_metrics(t: np.ndarray, p: np.ndarray, p_d: np.ndarray, start_s: float, 
         out["mass_bias_push"] = float(d[during].mean()) if during.any() else None
         out["mass_bias_after_push"] = float(d[after].mean()) if after.any() else None
     return out
+
+
+def mean_sd(values) -> tuple[float | None, float | None]:
+    """(mean, sample standard deviation (n - 1)) of ``values``: the one summary convention of
+    the project (trial summaries, sweep tables, DAgger); (None, None) for none, s.d. None for
+    one value."""
+    vals = np.asarray(list(values), dtype=float)
+    if vals.size == 0:
+        return None, None
+    return float(np.mean(vals)), (float(np.std(vals, ddof=1)) if vals.size > 1 else None)

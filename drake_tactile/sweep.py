@@ -55,6 +55,7 @@ import numpy as np
 
 from drake_tactile.artifacts import atomic_write, git_commit
 from drake_tactile.config import ExperimentConfig, apply_override, config_hash, dump_config
+from drake_tactile.metrics import mean_sd
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 UNITS = ("cell", "trial")
@@ -157,7 +158,7 @@ def _jsonable(v):
 def cell_config(base: ExperimentConfig, overrides: dict[str, str], seed: int) -> ExperimentConfig:
     """``base`` with ``overrides`` applied (:func:`config.apply_override`) and ``seed``, resolved,
     ``data.workers`` = 1. A bad key or value is a ``ValueError`` naming it."""
-    from drake_tactile.experiment import resolve
+    from drake_tactile.resolve import resolve
 
     c = copy.deepcopy(base)
     for key, text in overrides.items():
@@ -237,7 +238,7 @@ def model_key(config: ExperimentConfig) -> str:
 def data_requests(config: ExperimentConfig) -> list[tuple]:
     """The training data ``experiment.prepare_models`` reads for ``config``, as
     ``(task, mass, trajectory, copies, collection_configs)`` per mass and trajectory."""
-    from drake_tactile.experiment import collection_configs
+    from drake_tactile.resolve import collection_configs
 
     wanted = set(_needed_maps(config))
     cc = collection_configs(config)
@@ -269,7 +270,7 @@ def _collect_task(requests) -> list[str]:
 
 def _train_task(config: ExperimentConfig, data_paths) -> dict:
     """Trains (or finds cached) the maps of ``config``; returns the regression record."""
-    from drake_tactile.experiment import prepare_models
+    from drake_tactile.models import prepare_models
 
     t0 = time.perf_counter()
     _, regression = prepare_models(config, progress=False)
@@ -279,7 +280,7 @@ def _train_task(config: ExperimentConfig, data_paths) -> dict:
 def _models_task(config: ExperimentConfig, trained):
     """The :class:`strategies.Models` of ``config`` (maps loaded from the cache ``trained``
     filled) and the regression record."""
-    from drake_tactile.experiment import prepare_models
+    from drake_tactile.models import prepare_models
 
     return prepare_models(config, progress=False)
 
@@ -288,7 +289,7 @@ def _trials_task(config: ExperimentConfig, models_and_regression, jobs, keep_tra
     """Runs the trials ``jobs`` = [(strategy, trajectory, trial), ...] of one cell in this
     process, each in the experiment's error boundary (:func:`experiment.run_guarded_trial`:
     a failed trial is a record with ``status: failed`` and a reason)."""
-    from drake_tactile.experiment import run_guarded_trial
+    from drake_tactile.trials import run_guarded_trial
 
     models, regression = models_and_regression
     t0 = time.perf_counter()
@@ -356,7 +357,7 @@ def load_cell(out_dir: Path, cell_id: str) -> dict | None:
 def write_cell(out_dir: Path, cell: Cell, result: dict, provenance: dict) -> Path:
     """Writes the cell's traces (if any) and then its record, each atomically; the record
     (``cells/<cell_id>.json``) is written last, so its presence means the cell is done."""
-    from drake_tactile.experiment import summarize
+    from drake_tactile.trials import summarize
 
     out_dir = Path(out_dir)
     for name, arrays in result.get("traces", {}).items():
@@ -417,7 +418,7 @@ def run_sweep(cells: list[Cell], out_dir, client, *, unit: str = "cell", keep_tr
     from tqdm import tqdm
 
     from drake_tactile.data import trial_name
-    from drake_tactile.experiment import versions
+    from drake_tactile.artifacts import versions
 
     if unit not in UNITS:
         raise ValueError(f"unit must be one of {UNITS}, got {unit!r}")
@@ -527,7 +528,7 @@ def unfinished(cells: list[Cell], out_dir) -> list[Cell]:
 def cell_jobs(config: ExperimentConfig) -> list[tuple[str, float, int]]:
     """(strategy, trajectory, trial) of every trial of a cell, on the trajectories of its
     ``split`` (the test or the validation ones), as run_experiment runs them."""
-    from drake_tactile.experiment import trial_trajectories
+    from drake_tactile.resolve import trial_trajectories
 
     return [(s, tr, k) for s in config.strategies for tr in trial_trajectories(config) for k in range(config.trials)]
 
@@ -577,9 +578,7 @@ def table_rows(out_dir, cells: list[Cell]) -> tuple[list[str], list[dict]]:
             row = {"cell_id": c.cell_id, "seed": c.seed, **{k: _csv_value(rec["grid"][k]) for k in c.overrides},
                    "strategy": s, "trajectory": tr, "trials": len(rs)}
             for k in metric_keys:
-                vals = [r[k] for r in rs if _is_number(r.get(k))]
-                row[k] = float(np.mean(vals)) if vals else None
-                row[k + SD_SUFFIX] = float(np.std(vals, ddof=1)) if len(vals) > 1 else None
+                row[k], row[k + SD_SUFFIX] = mean_sd(r[k] for r in rs if _is_number(r.get(k)))
             rows.append(row)
     columns = ["cell_id", "seed", *grid_keys, "strategy", "trajectory", "trials", *metric_keys,
                *(k + SD_SUFFIX for k in metric_keys)]
@@ -654,7 +653,7 @@ def _mean_sd(rows: list[dict], metric: str) -> tuple[float, float | None]:
     one row, the s.d. over that cell's trials (its ``_sd`` column; None for one trial)."""
     vals = [r[metric] for r in rows]
     if len(vals) > 1:
-        return float(np.mean(vals)), float(np.std(vals, ddof=1))
+        return mean_sd(vals)
     sd = rows[0].get(metric + SD_SUFFIX)
     return float(vals[0]), None if sd is None else float(sd)
 

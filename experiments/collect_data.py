@@ -26,7 +26,7 @@ from drake_tactile.cli import checking, run  # noqa: E402
 from drake_tactile.config import add_config_arguments, config_from_args  # noqa: E402
 from drake_tactile.tasks import task_names  # noqa: E402
 from drake_tactile.data import DEFAULT_CACHE_DIR, collect  # noqa: E402
-from drake_tactile.experiment import collection_configs, resolve  # noqa: E402
+from drake_tactile.resolve import collection_configs, resolve  # noqa: E402
 from drake_tactile.trajectories import joint_trajectory, parse_trajectory  # noqa: E402
 
 

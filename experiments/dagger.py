@@ -29,8 +29,8 @@ from pathlib import Path
 from drake_tactile.cli import checking, run
 from drake_tactile.config import add_config_arguments, apply_cli_overrides, config_from_args
 from drake_tactile.tasks import task_names
-from drake_tactile.dagger import run_study
-from drake_tactile.experiment import resolve
+from drake_tactile.dagger_study import run_study
+from drake_tactile.resolve import resolve
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -22,7 +22,7 @@ import sys
 from drake_tactile.cli import run
 from drake_tactile.config import add_config_arguments, config_from_args
 from drake_tactile.tasks import task_names
-from drake_tactile.experiment import resolve
+from drake_tactile.resolve import resolve
 from drake_tactile.inspection import grip_limit
 from drake_tactile.trajectories import joint_trajectory
 

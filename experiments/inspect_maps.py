@@ -19,7 +19,8 @@ import numpy as np
 from drake_tactile.cli import checking, run
 from drake_tactile.config import add_config_arguments, config_from_args
 from drake_tactile.data import load_dataset
-from drake_tactile.experiment import collection_configs, prepare_models, resolve
+from drake_tactile.models import prepare_models
+from drake_tactile.resolve import collection_configs, resolve
 from drake_tactile.learning import nmse
 from drake_tactile.map_checks import inertia_identification, sensor_gain_check
 

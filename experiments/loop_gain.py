@@ -30,7 +30,8 @@ from drake_tactile.artifacts import atomic_write, atomic_write_text, strict_json
 from drake_tactile.cli import checking, run
 from drake_tactile.config import add_config_arguments, config_from_args
 from drake_tactile.tasks import task_names
-from drake_tactile.experiment import prepare_models, resolve
+from drake_tactile.models import prepare_models
+from drake_tactile.resolve import resolve
 from drake_tactile.loop_gain import analyse_trial, summarize_analysis
 from drake_tactile.plots import plot_loop_gain
 from drake_tactile.strategies import REGISTRY

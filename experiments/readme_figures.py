@@ -32,7 +32,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from drake_tactile.cli import run  # noqa: E402
-from drake_tactile.dagger import plot_study as plot_dagger  # noqa: E402
+from drake_tactile.dagger_study import plot_study as plot_dagger  # noqa: E402
 from drake_tactile.figures import plot_tracking_error  # noqa: E402
 from drake_tactile.plots import plot_loop_gain  # noqa: E402
 from drake_tactile.sweep import plot_study  # noqa: E402
@@ -51,15 +51,15 @@ def _main(argv) -> int:
     out.mkdir(parents=True, exist_ok=True)
     written, missing = [], []
 
-    for run in ("ball", "dumbbell", "ball_realistic", "dumbbell_realistic"):
-        d = res / run
+    for name in ("ball", "dumbbell", "ball_realistic", "dumbbell_realistic"):
+        d = res / name
         if not (d / "metrics.json").is_file():
             missing.append(str(d))
             continue
         metrics = json.loads((d / "metrics.json").read_text())
         path = plot_tracking_error(d, metrics, fname="tracking_error.png")
         if path is not None:
-            target = out / f"tracking_error_{run}.png"
+            target = out / f"tracking_error_{name}.png"
             target.write_bytes(path.read_bytes())
             written.append(target)
 

@@ -31,7 +31,9 @@ from drake_tactile.artifacts import check_results_target
 from drake_tactile.cli import checking, run
 from drake_tactile.config import add_config_arguments, apply_cli_overrides, config_from_args, dump_config
 from drake_tactile.tasks import task_names
-from drake_tactile.experiment import defaults_applied, resolve, run_experiment, summary_table
+from drake_tactile.experiment import run_experiment
+from drake_tactile.resolve import defaults_applied, resolve
+from drake_tactile.trials import summary_table
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -30,7 +30,9 @@ from drake_tactile.replay import load_trace, run_config_path, write_replay
 
 
 def _trial(task: str, strategy: str):
-    from drake_tactile.experiment import prepare_models, resolve, run_test_trial
+    from drake_tactile.models import prepare_models
+    from drake_tactile.resolve import resolve
+    from drake_tactile.trials import run_test_trial
 
     config = resolve(ExperimentConfig(task=task, strategies=[strategy]))
     models, _ = prepare_models(config)

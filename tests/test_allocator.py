@@ -84,7 +84,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 from drake_tactile.config import ExperimentConfig
-from drake_tactile.experiment import resolve
+from drake_tactile.resolve import resolve
 from drake_tactile.simulation import run_trial
 from drake_tactile.station import make_station
 from drake_tactile.trajectories import joint_trajectory

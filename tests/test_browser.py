@@ -86,7 +86,8 @@ def test_replay_opens_paused_at_the_requested_time(ball_run):
 
 def test_dumbbell_replay_draws_the_arm_and_both_balls(tmp_path):
     from drake_tactile.config import ExperimentConfig
-    from drake_tactile.experiment import resolve, run_test_trial
+    from drake_tactile.resolve import resolve
+    from drake_tactile.trials import run_test_trial
     from drake_tactile.replay import write_replay
     from drake_tactile.strategies import Models
 

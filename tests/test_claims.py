@@ -189,7 +189,7 @@ def _claims_table():
 
 
 def test_claims_table_rewrites_only_the_readme_block(tmp_path, capsys):
-    from drake_tactile.experiment import summarize
+    from drake_tactile.trials import summarize
 
     table = _claims_table()
     for name, metrics in (("ball", _ball()), ("dumbbell", _dumbbell())):

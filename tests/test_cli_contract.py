@@ -22,7 +22,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from drake_tactile import artifacts, cli
 from drake_tactile.artifacts import MANIFEST, ResultsFolder, UnsafeTarget, check_results_target
 from drake_tactile.config import ConfigError, ExperimentConfig, apply_override
-from drake_tactile.experiment import resolve
+from drake_tactile.resolve import resolve
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "experiments"))

@@ -23,7 +23,7 @@ def test_apply_override():
 
 
 def test_excited_copies_per_map():
-    from drake_tactile.experiment import resolve
+    from drake_tactile.resolve import resolve
     lc = LearningConfig()
     # -1: the task's validated default, filled in by resolve (README "Defaults")
     with pytest.raises(ValueError, match="torque_excited_copies"):

@@ -12,7 +12,9 @@ import pytest
 
 from drake_tactile.claims import THRESHOLDS, evaluate_claims
 from drake_tactile.config import ExperimentConfig
-from drake_tactile.experiment import prepare_models, resolve, run_guarded_trial
+from drake_tactile.models import prepare_models
+from drake_tactile.resolve import resolve
+from drake_tactile.trials import run_guarded_trial
 
 pytestmark = pytest.mark.slow
 

@@ -7,7 +7,9 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_tactile.config import ExperimentConfig, SceneConfig
-from drake_tactile.experiment import prepare_models, resolve, run_test_trial
+from drake_tactile.models import prepare_models
+from drake_tactile.resolve import resolve
+from drake_tactile.trials import run_test_trial
 from drake_tactile.inspection import predicted_sensor_slope
 from drake_tactile.scene import build_scene
 from drake_tactile.trajectories import arm_kinematics

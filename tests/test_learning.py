@@ -89,7 +89,7 @@ def test_cached_model_reuses_its_recorded_held_out_nmse(tmp_path, monkeypatch):
 
 def _quick_config(init_D):
     from drake_tactile.config import ExperimentConfig
-    from drake_tactile.experiment import resolve
+    from drake_tactile.resolve import resolve
 
     cfg = ExperimentConfig(task="ball", strategies=["dynamics", "direct"], test_steps=400)
     cfg.data.max_steps = 800
@@ -104,18 +104,19 @@ def test_direct_map_fitted_with_a_helper_is_the_single_process_fit(tmp_path, mon
     # prepare_models fits the direct map's outputs 0-1 in a second interpreter and output 2
     # here; a helper that dies leaves its outputs to this process. Either way the map must be
     # the file a single process fits.
-    import drake_tactile.experiment as experiment
+    import drake_tactile.models as models_module
     from drake_tactile.data import load_dataset
+    from drake_tactile.resolve import collection_configs
     from drake_tactile.learning import direct_model_path, train_direct
 
     cfg = _quick_config(41.5 if helper_fails else 41.25)
     base = load_dataset(cfg.task, cfg.learning.direct_masses, cfg.training_trajectories,
-                        experiment.collection_configs(cfg), copies=cfg.learning.excited_copies("direct"), progress=False)
+                        collection_configs(cfg), copies=cfg.learning.excited_copies("direct"), progress=False)
     path = direct_model_path(base, cfg.learning.direct)
     for p in (path, path.with_suffix(".json")):
         p.unlink(missing_ok=True)
     started = []
-    real_start = experiment._start_direct_training
+    real_start = models_module._start_direct_training
 
     def start(config, columns):
         started.append(list(columns))
@@ -123,9 +124,9 @@ def test_direct_map_fitted_with_a_helper_is_the_single_process_fit(tmp_path, mon
             return subprocess.Popen([sys.executable, "-c", "raise SystemExit(3)"])
         return real_start(config, columns)
 
-    monkeypatch.setattr(experiment, "_start_direct_training", start)
+    monkeypatch.setattr(models_module, "_start_direct_training", start)
     try:
-        models, _ = experiment.prepare_models(cfg, progress=False)
+        models, _ = models_module.prepare_models(cfg, progress=False)
         assert started == [[0, 1]]
         # the helper's part was joined, or (it died) its outputs were fitted here, said so
         assert ("exited with code 3; fitting its outputs here" in capsys.readouterr().err) == helper_fails

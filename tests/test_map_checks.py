@@ -5,7 +5,7 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_tactile.config import ExperimentConfig
-from drake_tactile.experiment import resolve
+from drake_tactile.resolve import resolve
 from drake_tactile.map_checks import inertia_identification
 from drake_tactile.scene import build_scene, set_object_mass, settled_state
 from drake_tactile.trajectories import joint_trajectory

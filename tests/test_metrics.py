@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from drake_tactile.config import ExperimentConfig
-from drake_tactile.experiment import mass_schedule, resolve, summarize
+from drake_tactile.resolve import resolve
+from drake_tactile.trials import mass_schedule, summarize
 from drake_tactile.metrics import (
     mass_metrics,
     mass_var_floor,
@@ -175,9 +176,12 @@ def test_summary_over_trials_skips_missing_figures():
     rs = [{"strategy": "tactile", "trajectory": 0.9, "trial": k, "mass_settle_s": v, "mass_nmse": 1e-4 * (k + 1)}
           for k, v in enumerate([0.5, None, 1.5])]
     row = summarize(rs)[0]
-    assert row["mass_settle_s"] == {"mean": 1.0, "min": 0.5, "max": 1.5, "std": 0.5, "n": 2}
+    # the sample s.d. (n - 1): deviations +-0.5 -> sqrt(0.5 / 1); -1, 0, 1 (e-4) -> sqrt(2 / 2) e-4
+    assert row["mass_settle_s"] == {"mean": 1.0, "min": 0.5, "max": 1.5, "std": pytest.approx(np.sqrt(0.5)), "n": 2}
     assert row["mass_nmse"]["mean"] == pytest.approx(2e-4)
-    assert row["mass_nmse"]["std"] == pytest.approx(np.std([1e-4, 2e-4, 3e-4]))
+    assert row["mass_nmse"]["std"] == pytest.approx(1e-4)
+    one = summarize(rs[:1])[0]
+    assert one["mass_nmse"]["std"] is None  # one trial has no spread
     assert row["ee_tracking_rmse_m"] is None
 
 

@@ -20,7 +20,9 @@ import pytest
 
 from drake_tactile.claims import THRESHOLDS
 from drake_tactile.config import ExperimentConfig
-from drake_tactile.experiment import prepare_models, resolve, run_test_trial
+from drake_tactile.models import prepare_models
+from drake_tactile.resolve import resolve
+from drake_tactile.trials import run_test_trial
 from drake_tactile.map_checks import inertia_identification
 
 pytestmark = pytest.mark.slow

@@ -11,7 +11,8 @@ from drake_tactile.replay import camera_pose, frame_indices, load_trace, scene_c
 
 @pytest.fixture(scope="module")
 def ball_trial():
-    from drake_tactile.experiment import resolve, run_test_trial
+    from drake_tactile.resolve import resolve
+    from drake_tactile.trials import run_test_trial
     from drake_tactile.strategies import Models
 
     config = resolve(ExperimentConfig(task="ball", test_steps=60))

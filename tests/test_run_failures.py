@@ -10,7 +10,8 @@ import pytest
 
 from drake_tactile import experiment
 from drake_tactile.config import ExperimentConfig
-from drake_tactile.experiment import resolve, run_experiment
+from drake_tactile.experiment import run_experiment
+from drake_tactile.resolve import resolve
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "experiments"))

@@ -9,7 +9,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from drake_tactile.config import ExperimentConfig, SceneConfig, SensingConfig
 from drake_tactile.data import CollectionConfigs, build_collection_rig, initialize_trial
-from drake_tactile.experiment import resolve
+from drake_tactile.resolve import resolve
 from drake_tactile.inspection import predicted_sensor_slope, push_response
 from drake_tactile.simulation import run_trial
 from drake_tactile.station import INPUTS, OUTPUTS, make_station

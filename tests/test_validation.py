@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from drake_tactile.config import ExperimentConfig, apply_override
-from drake_tactile.experiment import resolve, trial_trajectories
+from drake_tactile.resolve import resolve, trial_trajectories
 from drake_tactile.learning import TrainedMap, evaluate_map
 from drake_tactile.trajectories import joint_trajectory
 

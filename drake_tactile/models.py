@@ -1,0 +1,173 @@
+"""The learned maps a run needs: data collected (cached), maps trained (cached), held-out checks.
+
+``prepare_models(config)`` returns the :class:`~drake_tactile.strategies.Models` the
+config's strategies need and a ``regression`` record per map (metrics.json). An untrained
+direct map is fitted in two processes (a second interpreter fits all its outputs but the
+last while the linear-in-mass maps train here).
+"""
+
+import multiprocessing
+import subprocess
+import sys
+
+import numpy as np
+
+from drake_tactile.cli import die_with_parent
+from drake_tactile.config import ExperimentConfig, dump_config
+from drake_tactile.data import collect, load_dataset
+from drake_tactile.learning import (direct_model_path, evaluate_map, structured_labels, train_direct,
+                                    train_direct_part, train_direct_structured, train_linear_in_mass)
+from drake_tactile.resolve import collection_configs
+from drake_tactile.sensing import observation_noise_variances, resolve_sensing
+from drake_tactile.dagger import dagger_rounds
+from drake_tactile.strategies import REGISTRY, Models
+
+__all__ = ["prepare_models", "DIRECT_OUTPUTS"]
+
+
+def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Models, dict]:
+    """Collects (cached) the data and trains (cached) the maps the strategies need.
+
+    Returns the models and a ``regression`` record per map: ``nmse`` the held-out nMSE per
+    output on the interleaved samples (the paper's split: every second sample of the
+    training trajectories), ``nmse_whole_trajectory`` the nMSE per output on the PID data
+    of the validation trajectories (whole trajectories the map never saw, at its masses;
+    cached), its receptive fields and training time. With ``learning.direct_dagger_rounds``
+    > 0 the direct map is the aggregated one (drake_tactile/dagger.py) and its record adds
+    ``dagger`` (rounds, recorded samples, held-out nMSE on the PID and the recorded parts);
+    the direct map's record has its ``samples`` and ``training_samples`` in either case."""
+    wanted = {m for s in config.strategies for m in REGISTRY[s].needs}
+    cc = collection_configs(config)
+    m1, m2 = config.learning.m1, config.learning.m2
+    models, regression = Models(), {}
+    var_tau, var_s = observation_noise_variances(resolve_sensing(config.sensing))
+    noise_tau = var_tau + config.control.torque_model_std**2
+    noise_s = var_s + config.control.sensor_model_std**2
+    datasets = {}
+
+    def dataset(masses, kind):
+        copies, hz = config.learning.excited_copies(kind), config.learning.input_filter(kind)
+        key = (tuple(masses), copies, hz)
+        if key not in datasets:
+            datasets[key] = load_dataset(config.task, masses, config.training_trajectories, cc, copies=copies,
+                                         input_filter_hz=hz, progress=progress)
+        return datasets[key]
+
+    def record(name, tm, masses, xy, kind):
+        regression[name] = {"nmse": tm.nmse_test, "receptive_fields": tm.n_receptive_fields,
+                            "train_seconds": tm.train_seconds}
+        if tm.nmse_plain is not None:
+            regression[name]["nmse_own_trajectories"] = tm.nmse_plain
+        # Whole trajectories never trained on: the validation trajectories' PID data.
+        paths = collect(config.task, masses, config.validation_trajectories, cc, progress=False)
+
+        def load_xy():
+            d = load_dataset(config.task, masses, config.validation_trajectories, cc, progress=False,
+                             input_filter_hz=config.learning.input_filter(kind))
+            parts = [xy(d, i) for i in range(len(masses))]
+            return np.vstack([p[0] for p in parts]), np.vstack([p[1] for p in parts])
+
+        regression[name]["nmse_whole_trajectory"] = evaluate_map(tm, paths, load_xy, progress, name)
+        regression[name]["whole_trajectory_data"] = list(config.validation_trajectories)
+
+    # The validation trajectories' PID data at every mass a wanted map has, recorded at once
+    # (in parallel) before the maps are evaluated on them.
+    val_masses = sorted(({m1, m2} if wanted & {"torque", "sensor"} else set())
+                        | (set(config.learning.direct_masses) if wanted & {"direct", "direct_structured"} else set()))
+    if val_masses:
+        collect(config.task, val_masses, config.validation_trajectories, cc, progress=progress)
+    # An untrained direct map is fitted in two processes (its data recorded first): a second
+    # interpreter fits all its outputs but the last while the linear-in-mass maps train here,
+    # then train_direct below fits the last and joins the helper's (LWPR.join_outputs; a
+    # failed helper only means train_direct fits its outputs itself).
+    helper, helper_columns = None, []
+    if "direct" in wanted and wanted & {"torque", "sensor"} and config.learning.direct_dagger_rounds == 0 \
+            and config.data.workers > 1 and not multiprocessing.current_process().daemon \
+            and not direct_model_path(dataset(config.learning.direct_masses, "direct"),
+                                      config.learning.direct).exists():
+        helper_columns = list(range(DIRECT_OUTPUTS - 1))
+        helper = _start_direct_training(config, helper_columns)
+
+    def wait_helper() -> bool:
+        code = helper.wait()
+        if code != 0:
+            print(f"  direct: the training process exited with code {code}; fitting its outputs here",
+                  file=sys.stderr, flush=True)
+        return code == 0
+
+    try:
+        for kind, target, noise_var in (("torque", "tau", noise_tau), ("sensor", "s", noise_s)):
+            if kind in wanted:
+                model, maps = train_linear_in_mass(kind, dataset([m1, m2], kind), target,
+                                                   getattr(config.learning, kind), m1, m2, noise_var,
+                                                   progress=progress)
+                setattr(models, kind, model)
+                for m, tm in zip((m1, m2), maps):
+                    record(f"{kind}_m{m:g}", tm, [m],
+                           lambda d, i, target=target: (d.x(i), d.contexts[i][target]), kind)
+        if "direct_structured" in wanted:
+            ds = dataset(config.learning.direct_masses, "direct_structured")
+            models.direct_structured, tm = train_direct_structured(
+                ds, config.learning.direct_structured, config.scene,
+                pad_damping=config.learning.direct_structured_pad_damping,
+                rate_cutoff_hz=config.learning.direct_structured_rate_cutoff_hz, progress=progress)
+            record("direct_structured", tm, config.learning.direct_masses,
+                   lambda d, i: (d.x(i), structured_labels(models.direct_structured, d, i)), "direct_structured")
+        if "direct" in wanted:
+            base = dataset(config.learning.direct_masses, "direct")
+            rounds = config.learning.direct_dagger_rounds
+            if rounds > 0:
+                last = dagger_rounds(config, base, rounds, progress=progress)
+                tm = last.map
+            else:
+                tm = train_direct(base, config.learning.direct, progress=progress, helper_columns=helper_columns,
+                                  wait_helper=wait_helper if helper is not None else None)
+            models.direct = tm.model
+            record("direct", tm, config.learning.direct_masses, lambda d, i: (d.xs(i), d.contexts[i]["tau"]), "direct")
+            regression["direct"]["model_file"] = tm.path.name
+            lengths = [len(c["t"]) for c in base.contexts]
+            regression["direct"]["samples"] = last.samples if rounds > 0 else sum(lengths)
+            regression["direct"]["training_samples"] = last.training_samples if rounds > 0 else \
+                sum((n + 1) // 2 for n in lengths)
+            if rounds > 0:
+                regression["direct"]["dagger"] = {
+                    "rounds": rounds, "recorded_samples": last.recorded_samples, "nmse_parts": last.nmse,
+                    "recorded_files": [p.name for p in last.recorded]}
+    finally:
+        # Not needed any more (the map was found cached after all) or a failure here: the
+        # helper must not outlive this call.
+        if helper is not None and helper.poll() is None:
+            helper.kill()
+            helper.wait()
+    return models, regression
+
+
+DIRECT_OUTPUTS = 3
+"""The direct map's outputs: the three arm joints' torques."""
+
+
+def _start_direct_training(config: ExperimentConfig, columns) -> subprocess.Popen:
+    """prepare_models' helper: a fresh interpreter (not a multiprocessing child, which would
+    re-run the caller's main module) that fits the direct map's outputs ``columns``
+    (:func:`~drake_tactile.learning.train_direct_part`); the config goes in on its stdin as
+    YAML, the columns on its command line."""
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; from drake_tactile.models import "
+                             "_train_direct_main; _train_direct_main(sys.stdin.read(), sys.argv[1:])",
+                             *[str(c) for c in columns]], stdin=subprocess.PIPE, text=True,
+                            start_new_session=True)  # Ctrl-C goes to the caller, which kills it
+    proc.stdin.write(dump_config(config))
+    proc.stdin.close()
+    return proc
+
+
+def _train_direct_main(config_yaml: str, columns) -> None:
+    """The helper's body: the config (YAML) -> the direct map's outputs ``columns`` fitted
+    into the model cache's part file."""
+    from pydrake.common.yaml import yaml_load_typed
+
+    die_with_parent()
+    config = yaml_load_typed(schema=ExperimentConfig, data=config_yaml)
+    base = load_dataset(config.task, config.learning.direct_masses, config.training_trajectories,
+                        collection_configs(config), copies=config.learning.excited_copies("direct"), progress=False,
+                        input_filter_hz=config.learning.input_filter("direct"))
+    train_direct_part(base, config.learning.direct, [int(c) for c in columns])
