@@ -19,7 +19,8 @@ import argparse
 
 import numpy as np
 
-from drake_tactile.config import ExperimentConfig, apply_cli_overrides
+from drake_tactile.cli import apply_overrides
+from drake_tactile.config import ExperimentConfig
 from drake_tactile.models import prepare_models
 from drake_tactile.resolve import resolve
 from drake_tactile.trials import run_test_trial
@@ -38,7 +39,7 @@ def main() -> None:
                    help="config override, e.g. sensing.model=realistic (repeatable)")
     args = p.parse_args()
     cfg = ExperimentConfig(task=args.task, test_steps=args.steps)
-    apply_cli_overrides(cfg, args.set)
+    apply_overrides(cfg, args.set)
     cfg = resolve(cfg)
     models, _ = prepare_models(cfg, progress=False)
     traj = cfg.test_trajectories[0]

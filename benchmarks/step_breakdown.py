@@ -36,7 +36,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_tactile.config import ExperimentConfig, apply_cli_overrides
+from drake_tactile.cli import apply_overrides
+from drake_tactile.config import ExperimentConfig
 from drake_tactile.models import prepare_models
 from drake_tactile.resolve import resolve
 from drake_tactile.trials import mass_schedule
@@ -69,7 +70,7 @@ def main() -> None:
     p.add_argument("--no-profile", action="store_true")
     args = p.parse_args()
     cfg = ExperimentConfig(task=args.task)
-    apply_cli_overrides(cfg, args.set)
+    apply_overrides(cfg, args.set)
     cfg.strategies = [x.strip() for x in args.strategies.split(",") if x.strip()]
     cfg = resolve(cfg)
     models, _ = prepare_models(cfg, progress=False)

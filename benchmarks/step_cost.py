@@ -28,7 +28,8 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from drake_tactile.config import ExperimentConfig, apply_cli_overrides
+from drake_tactile.cli import apply_overrides
+from drake_tactile.config import ExperimentConfig
 from drake_tactile.models import prepare_models
 from drake_tactile.resolve import resolve
 from drake_tactile.trials import mass_schedule
@@ -89,7 +90,7 @@ def main() -> None:
                         "or to profile the plant: perf record python benchmarks/step_cost.py --plant-only")
     args = p.parse_args()
     cfg = ExperimentConfig(task=args.task)
-    apply_cli_overrides(cfg, args.set)
+    apply_overrides(cfg, args.set)
     if args.strategies:
         cfg.strategies = [x.strip() for x in args.strategies.split(",") if x.strip()]
     cfg = resolve(cfg)

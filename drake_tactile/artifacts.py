@@ -41,7 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_tactile.cli import InputError
+from drake_tactile.errors import InputError
 
 __all__ = [
     "MANIFEST",

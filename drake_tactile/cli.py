@@ -30,19 +30,94 @@ import time
 import traceback
 from pathlib import Path
 
+from drake_tactile.errors import InputError, one_line
+
 EXIT_OK, EXIT_FAILED_TRIALS, EXIT_INPUT, EXIT_BUG, EXIT_INTERRUPTED = 0, 1, 2, 70, 130
 
 __all__ = ["InputError", "checking", "run", "one_line", "die_with_parent", "worker_signals", "worker_pool",
+           "add_config_arguments", "experiment_config", "apply_overrides", "QUICK",
            "EXIT_OK", "EXIT_FAILED_TRIALS", "EXIT_INPUT", "EXIT_BUG", "EXIT_INTERRUPTED"]
 
 
-class InputError(ValueError):
-    """Bad input or environment, reported as one line and exit code 2 by :func:`run`."""
+# ----------------------------------------------------------------------------- the config of a tool
+
+QUICK = {"trials": 1, "test_steps": 400, "data.max_steps": 800, "learning.torque.n_epochs": 1,
+         "learning.sensor.n_epochs": 1, "learning.direct.n_epochs": 1, "learning.direct_structured.n_epochs": 1}
+"""What ``--quick`` sets (a smoke run: few steps, one trial, one epoch; and the last test
+trajectory only, where the config names none)."""
 
 
-def one_line(text) -> str:
-    """``text`` with its lines joined by spaces (messages are one line)."""
-    return " ".join(part.strip() for part in str(text).splitlines() if part.strip())
+def add_config_arguments(parser, *, task_default: str | None = "ball", task_required: bool = False,
+                         quick: bool = False, run_flags: bool = False) -> None:
+    """The tools' one config convention: ``--task``, ``--config FILE.yaml`` (an
+    ``ExperimentConfig``; unknown keys are errors), ``--set key=value`` (repeatable);
+    with ``quick``, ``--quick``; with ``run_flags``, ``--strategies``, ``--trials``,
+    ``--seed`` and ``--split``. :func:`experiment_config` applies them in one order."""
+    from drake_tactile.tasks import task_names
+
+    parser.add_argument("--task", choices=task_names(), default=None if task_required else task_default,
+                        required=task_required,
+                        help=f"the task ({', '.join(task_names())})" + (f"; default {task_default}" if task_default
+                                                                         and not task_required else ""))
+    parser.add_argument("--config", help="YAML file of ExperimentConfig (unknown keys are errors)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config field (dotted path, value parsed as YAML; repeatable)")
+    if quick:
+        parser.add_argument("--quick", action="store_true",
+                            help="a short smoke run: " + ", ".join(f"{k}={v}" for k, v in QUICK.items())
+                                 + ", the last test trajectory")
+    if run_flags:
+        parser.add_argument("--strategies", help="comma-separated subset of the strategies")
+        parser.add_argument("--trials", type=int, help="trials per strategy and trajectory (default 3)")
+        parser.add_argument("--seed", type=int, help="the experiment's random seed (default 0)")
+        parser.add_argument("--split", choices=("test", "validation"), default=None,
+                            help="run the trials on the test (default) or the validation trajectories")
+
+
+def apply_overrides(config, assignments) -> None:
+    """``--set key=value`` options: :func:`~drake_tactile.config.apply_override` for each;
+    a bad one is an :class:`InputError` naming it (exit 2)."""
+    from drake_tactile.config import apply_override
+
+    for assignment in assignments:
+        try:
+            apply_override(config, assignment)
+        except ValueError as err:
+            raise InputError(f"--set {assignment}: {err}") from None
+
+
+def experiment_config(args, base=None):
+    """The ``ExperimentConfig`` of :func:`add_config_arguments`' options, in the one order
+    every tool uses: the ``--config`` file (else ``base``, else the defaults), ``--task``,
+    ``--quick``, the ``--set`` overrides, then the run flags (``--strategies``, ``--trials``,
+    ``--seed``, ``--split``). A missing or invalid file or a bad value is an
+    :class:`InputError` naming it."""
+    from drake_tactile.config import ExperimentConfig, load_config
+
+    if getattr(args, "config", None):
+        try:
+            config = load_config(args.config, ExperimentConfig)
+        except (FileNotFoundError, ValueError) as err:
+            raise InputError(f"--config: {err}") from None
+    else:
+        config = base if base is not None else ExperimentConfig()
+    if getattr(args, "task", None) is not None:
+        config.task = args.task
+    quick = getattr(args, "quick", False)
+    if quick:
+        apply_overrides(config, [f"{k}={v}" for k, v in QUICK.items()])
+    apply_overrides(config, getattr(args, "set", None) or [])
+    if getattr(args, "strategies", None):
+        config.strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
+    for name in ("trials", "seed", "split"):
+        if getattr(args, name, None) is not None:
+            setattr(config, name, getattr(args, name))
+    if quick and not config.test_trajectories:
+        from drake_tactile.trajectories import trajectory_names
+
+        with checking("--quick"):
+            config.test_trajectories = trajectory_names(config.task, config.trajectory)[-1:]
+    return config
 
 
 @contextlib.contextmanager

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import ClassVar, TypeVar
 
 import yaml
-from drake_tactile.cli import InputError
+from drake_tactile.errors import InputError
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
@@ -347,47 +347,12 @@ def apply_override(config, assignment: str) -> None:
         raise ConfigError(f"{key}: {err}") from None
 
 
-def apply_cli_overrides(config, assignments) -> None:
-    """For command-line tools' ``--set key=value`` options: :func:`apply_override` for each;
-    a bad one is an :class:`~drake_tactile.cli.InputError` naming it (exit 2)."""
-    for assignment in assignments:
-        try:
-            apply_override(config, assignment)
-        except ValueError as err:
-            raise InputError(f"--set {assignment}: {err}") from None
-
-
-def add_config_arguments(parser) -> None:
-    """The command-line tools' one config convention: ``--config FILE.yaml`` (an
-    ``ExperimentConfig``) then ``--set key=value`` overrides (repeatable)."""
-    parser.add_argument("--config", help="YAML file of ExperimentConfig (unknown keys are errors)")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a config field (dotted path, value parsed as YAML; repeatable)")
-
-
-def config_from_args(args, task: str | None = None):
-    """The ``ExperimentConfig`` of :func:`add_config_arguments`' options: the file (or the
-    defaults), ``task`` if given, then the ``--set`` overrides. A missing or invalid file or
-    a bad override is an :class:`~drake_tactile.cli.InputError` (one line, exit 2)."""
-    config = ExperimentConfig()
-    if getattr(args, "config", None):
-        try:
-            config = load_config(args.config, ExperimentConfig)
-        except (FileNotFoundError, ValueError) as err:
-            raise InputError(f"--config: {err}") from None
-    if task is not None:
-        config.task = task
-    apply_cli_overrides(config, getattr(args, "set", []) or [])
-    return config
-
-
 def replace(config: C, **changes) -> C:
     """``dataclasses.replace`` re-exported for convenience."""
     return dataclasses.replace(config, **changes)
 
 
-__all__ = ["SceneConfig", "load_config", "dump_config", "config_hash", "apply_override", "apply_cli_overrides",
-           "add_config_arguments", "config_from_args", "replace", "field"]
+__all__ = ["SceneConfig", "load_config", "dump_config", "config_hash", "apply_override", "replace", "field"]
 
 
 # ---------------------------------------------------------------------------------------

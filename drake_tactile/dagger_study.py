@@ -35,13 +35,8 @@ STUDY_REFERENCE = "dynamics"
 
 def _eval_worker(args):
     """Worker: the trials ``jobs`` of one strategy; the direct map from ``model_path`` if
-    given, else the models of :func:`~drake_tactile.experiment.prepare_models`."""
-    config_yaml, strategy, jobs, model_path = args
-    from pydrake.common.yaml import yaml_load_typed
-
-
-
-    config = yaml_load_typed(schema=ExperimentConfig, data=config_yaml)
+    given, else the models of :func:`~drake_tactile.models.prepare_models`."""
+    config, strategy, jobs, model_path = args
     models = Models(direct=LWPR.load(model_path)) if model_path else prepare_models(config, progress=False)[0]
     rigs: dict = {}
     out = []
@@ -63,12 +58,11 @@ def run_trials(config: ExperimentConfig, strategy: str, trajectories, model_path
     whole and over the last :data:`~drake_tactile.metrics.TAIL` steps, wall time)."""
     jobs = [(float(tr), k) for tr in trajectories for k in range(config.trials)]
     workers = max(1, min(int(config.data.workers), len(jobs)))
-    cfg_yaml = dump_config(config)
     path = str(model_path) if model_path else None
     if workers == 1:
-        return _eval_worker((cfg_yaml, strategy, jobs, path))
+        return _eval_worker((config, strategy, jobs, path))
     with worker_pool(workers) as pool:
-        parts = pool.map(_eval_worker, [(cfg_yaml, strategy, jobs[i::workers], path) for i in range(workers)])
+        parts = pool.map(_eval_worker, [(config, strategy, jobs[i::workers], path) for i in range(workers)])
     order = {j: i for i, j in enumerate(jobs)}
     return sorted((r for p in parts for r in p), key=lambda r: order[(r["trajectory"], r["trial"])])
 

@@ -37,13 +37,10 @@ _WORKER: dict = {}
 :func:`_init_trial_worker`)."""
 
 
-def _init_trial_worker(progress_init, progress_args, config_yaml: str, out_dir: str) -> None:
-    from drake_tactile.config import ExperimentConfig as EC
-    from pydrake.common.yaml import yaml_load_typed
-
+def _init_trial_worker(progress_init, progress_args, config, models, out_dir: str) -> None:
+    """A trial worker gets the resolved config and the prepared models themselves (pickled
+    once per worker), not their description to prepare again."""
     progress_init(*progress_args)
-    config = yaml_load_typed(schema=EC, data=config_yaml)
-    models, _ = prepare_models(config, progress=False)
     _WORKER.update(config=config, models=models, rigs={}, out=Path(out_dir))
 
 
@@ -109,7 +106,6 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: 
         _log(f"[3/4] {len(jobs)} test trials on {workers} worker(s)")
         t0 = time.perf_counter()
         groups = combos(jobs)
-        cfg_yaml = dump_config(config)
         ctx, bar = multiprocessing.get_context("spawn"), Progress(len(jobs), "trials", "trial")
         with shared_progress(bar, ctx) as (init, initargs):
             if workers == 1:
@@ -120,7 +116,7 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: 
                 # One (strategy, trajectory) at a time to whichever worker is free: each
                 # builds only the rigs of the groups it runs.
                 with worker_pool(min(workers, len(groups)), initializer=_init_trial_worker,
-                                 initargs=(init, initargs, cfg_yaml, str(out))) as pool:
+                                 initargs=(init, initargs, config, models, str(out))) as pool:
                     results = [r for part in pool.imap_unordered(_run_combo, groups) for r in part]
         bar.close(f"trials: {len(jobs)} in {bar.elapsed:.1f} s on {workers} worker(s)")
         t_test = time.perf_counter() - t0

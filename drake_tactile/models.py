@@ -7,13 +7,14 @@ last while the linear-in-mass maps train here).
 """
 
 import multiprocessing
+import pickle
 import subprocess
 import sys
 
 import numpy as np
 
 from drake_tactile.cli import die_with_parent
-from drake_tactile.config import ExperimentConfig, dump_config
+from drake_tactile.config import ExperimentConfig
 from drake_tactile.data import collect, load_dataset
 from drake_tactile.learning import (direct_model_path, evaluate_map, structured_labels, train_direct,
                                     train_direct_part, train_direct_structured, train_linear_in_mass)
@@ -149,24 +150,22 @@ DIRECT_OUTPUTS = 3
 def _start_direct_training(config: ExperimentConfig, columns) -> subprocess.Popen:
     """prepare_models' helper: a fresh interpreter (not a multiprocessing child, which would
     re-run the caller's main module) that fits the direct map's outputs ``columns``
-    (:func:`~drake_tactile.learning.train_direct_part`); the config goes in on its stdin as
-    YAML, the columns on its command line."""
+    (:func:`~drake_tactile.learning.train_direct_part`); the resolved config goes in on its
+    stdin pickled, the columns on its command line."""
     proc = subprocess.Popen([sys.executable, "-c", "import sys; from drake_tactile.models import "
-                             "_train_direct_main; _train_direct_main(sys.stdin.read(), sys.argv[1:])",
-                             *[str(c) for c in columns]], stdin=subprocess.PIPE, text=True,
+                             "_train_direct_main; _train_direct_main(sys.stdin.buffer.read(), sys.argv[1:])",
+                             *[str(c) for c in columns]], stdin=subprocess.PIPE,
                             start_new_session=True)  # Ctrl-C goes to the caller, which kills it
-    proc.stdin.write(dump_config(config))
+    proc.stdin.write(pickle.dumps(config))
     proc.stdin.close()
     return proc
 
 
-def _train_direct_main(config_yaml: str, columns) -> None:
-    """The helper's body: the config (YAML) -> the direct map's outputs ``columns`` fitted
+def _train_direct_main(config_pickle: bytes, columns) -> None:
+    """The helper's body: the resolved config -> the direct map's outputs ``columns`` fitted
     into the model cache's part file."""
-    from pydrake.common.yaml import yaml_load_typed
-
     die_with_parent()
-    config = yaml_load_typed(schema=ExperimentConfig, data=config_yaml)
+    config = pickle.loads(config_pickle)
     base = load_dataset(config.task, config.learning.direct_masses, config.training_trajectories,
                         collection_configs(config), copies=config.learning.excited_copies("direct"), progress=False,
                         input_filter_hz=config.learning.input_filter("direct"))

@@ -312,7 +312,7 @@ def check_scheduler(address: str, timeout_s: float = 5.0) -> None:
     waits ~40 s and then fails with a traceback)."""
     from urllib.parse import urlsplit
 
-    from drake_tactile.cli import InputError
+    from drake_tactile.errors import InputError
 
     parts = urlsplit(address if "://" in address else f"tcp://{address}")
     if parts.scheme not in ("tcp", "tls"):

@@ -22,9 +22,7 @@ from drake_tactile.allocator import preload_fast_allocator  # noqa: E402
 if __name__ == "__main__":
     preload_fast_allocator()  # re-executes on a faster malloc if one is installed, before the heavy imports
 
-from drake_tactile.cli import checking, run  # noqa: E402
-from drake_tactile.config import add_config_arguments, config_from_args  # noqa: E402
-from drake_tactile.tasks import task_names  # noqa: E402
+from drake_tactile.cli import add_config_arguments, checking, experiment_config, run  # noqa: E402
 from drake_tactile.data import DEFAULT_CACHE_DIR, collect  # noqa: E402
 from drake_tactile.resolve import collection_configs, resolve  # noqa: E402
 from drake_tactile.trajectories import joint_trajectory, parse_trajectory  # noqa: E402
@@ -50,17 +48,16 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", required=True, help=f"one of: {', '.join(task_names())}")
     p.add_argument("--masses", required=True, help="comma list or start:stop:step")
     p.add_argument("--trajectories", default=None,
                    help="comma list (ball: size scales or small/medium/big; dumbbell: heights or low/middle/high); "
                         "default: the two training trajectories")
     p.add_argument("--out", default=str(DEFAULT_CACHE_DIR), help="data/cache directory (default %(default)s)")
     p.add_argument("--workers", type=int, help="worker processes (default data.workers)")
-    add_config_arguments(p)
+    add_config_arguments(p, task_required=True)
     args = p.parse_args(argv)
     with checking():
-        config = config_from_args(args, task=args.task)
+        config = experiment_config(args)
         if args.workers is not None:
             config.data.workers = args.workers
         config = resolve(config)

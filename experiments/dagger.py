@@ -26,9 +26,7 @@ import sys
 import time
 from pathlib import Path
 
-from drake_tactile.cli import checking, run
-from drake_tactile.config import add_config_arguments, apply_cli_overrides, config_from_args
-from drake_tactile.tasks import task_names
+from drake_tactile.cli import add_config_arguments, checking, experiment_config, run
 from drake_tactile.dagger_study import run_study
 from drake_tactile.resolve import resolve
 
@@ -41,18 +39,13 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", choices=task_names(), default="dumbbell", help="dumbbell (default) or ball")
     p.add_argument("--rounds", type=int, default=3, help="DAgger rounds after the paper's map (default 3)")
     p.add_argument("--trials", type=int, help="trials per trajectory (default: the config's)")
     p.add_argument("--out", help="output folder (default results/dagger_<task>/)")
-    add_config_arguments(p)
+    add_config_arguments(p, task_default="dumbbell")
     args = p.parse_args(argv)
     with checking():
-        overrides, args.set = args.set, []
-        config = config_from_args(args, task=args.task)
-        apply_cli_overrides(config, overrides)
-        if args.trials is not None:
-            config.trials = args.trials
+        config = experiment_config(args)
         out = Path(args.out) if args.out else REPO / "results" / f"dagger_{config.task}"
         if args.rounds < 0:
             raise ValueError(f"--rounds must be >= 0, got {args.rounds}")

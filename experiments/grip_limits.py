@@ -19,9 +19,7 @@ import argparse
 import json
 import sys
 
-from drake_tactile.cli import run
-from drake_tactile.config import add_config_arguments, config_from_args
-from drake_tactile.tasks import task_names
+from drake_tactile.cli import add_config_arguments, experiment_config, run
 from drake_tactile.resolve import resolve
 from drake_tactile.inspection import grip_limit
 from drake_tactile.trajectories import joint_trajectory
@@ -36,11 +34,10 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", choices=task_names(), default="ball")
     p.add_argument("--mass", type=float, default=0.03)
     add_config_arguments(p)
     args = p.parse_args(argv)
-    cfg = resolve(config_from_args(args, task=args.task))
+    cfg = resolve(experiment_config(args))
     q0 = joint_trajectory(cfg.task, cfg.test_trajectories[0], cfg.trajectory).q0()
     weight = args.mass * 9.81
     out = {}

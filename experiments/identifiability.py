@@ -21,8 +21,7 @@ import json
 import sys
 
 
-from drake_tactile.cli import run
-from drake_tactile.config import add_config_arguments, config_from_args
+from drake_tactile.cli import add_config_arguments, experiment_config, run
 from drake_tactile.inertial import PI_NAMES, PayloadRegressor, identifiability, trajectory_samples
 from drake_tactile.sensing import resolve_sensing
 from drake_tactile.trajectories import excited_trajectory, joint_trajectory, trajectory_names, training_trajectories
@@ -34,7 +33,6 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", default="ball", choices=["ball", "dumbbell"])
     p.add_argument("--noise", type=float, default=None,
                    help="torque noise std [N m] for the posterior std (default: the sensing model's torque noise)")
     p.add_argument("--rank-tol", type=float, default=1e-8, help="relative singular-value tolerance of the rank")
@@ -42,7 +40,7 @@ def _main(argv) -> int:
     add_config_arguments(p)
     p.add_argument("--out", default=None, help="write the JSON here too")
     args = p.parse_args(argv)
-    cfg = config_from_args(args, task=args.task)
+    cfg = experiment_config(args)
     noise = resolve_sensing(cfg.sensing).torque_noise_std if args.noise is None else args.noise
     if not noise > 0:
         raise SystemExit("--noise must be > 0")

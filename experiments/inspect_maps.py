@@ -16,8 +16,7 @@ import sys
 
 import numpy as np
 
-from drake_tactile.cli import checking, run
-from drake_tactile.config import add_config_arguments, config_from_args
+from drake_tactile.cli import add_config_arguments, checking, experiment_config, run
 from drake_tactile.data import load_dataset
 from drake_tactile.models import prepare_models
 from drake_tactile.resolve import collection_configs, resolve
@@ -31,14 +30,13 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", default="ball", choices=["ball", "dumbbell"])
     add_config_arguments(p)
     p.add_argument("--no-direct", action="store_true", help="skip the direct map's checks")
     p.add_argument("--masses", default="0.01,0.03,0.05",
                    help="contexts of the held-out-trajectory PID data (direct map generalisation)")
     args = p.parse_args(argv)
     with checking():
-        cfg = config_from_args(args, task=args.task)
+        cfg = experiment_config(args)
         cfg.strategies = ["dynamics"] + ([] if args.no_direct else ["direct"])
         cfg = resolve(cfg)
         masses = [float(m) for m in args.masses.split(",")]

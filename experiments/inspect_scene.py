@@ -11,9 +11,7 @@ import argparse
 import json
 import sys
 
-from drake_tactile.cli import checking, run
-from drake_tactile.config import add_config_arguments, config_from_args
-from drake_tactile.tasks import task_names
+from drake_tactile.cli import add_config_arguments, checking, experiment_config, run
 from drake_tactile.resolve import resolve
 from drake_tactile.inspection import InspectionConfig, inspect_scene
 
@@ -24,12 +22,11 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--task", choices=task_names(), default="ball")
     parser.add_argument("--json", action="store_true", help="end with one JSON object on the last line")
     add_config_arguments(parser)
     args = parser.parse_args(argv)
     with checking():
-        config = resolve(config_from_args(args, task=args.task))
+        config = resolve(experiment_config(args))
     scene_config = config.scene
     print(f"inspecting the {args.task} scene ...", file=sys.stderr)
     result = inspect_scene(scene_config, InspectionConfig())

@@ -27,9 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_tactile.artifacts import atomic_write, atomic_write_text, strict_json_dumps
-from drake_tactile.cli import checking, run
-from drake_tactile.config import add_config_arguments, config_from_args
-from drake_tactile.tasks import task_names
+from drake_tactile.cli import add_config_arguments, checking, experiment_config, run
 from drake_tactile.models import prepare_models
 from drake_tactile.resolve import resolve
 from drake_tactile.loop_gain import analyse_trial, summarize_analysis
@@ -45,7 +43,6 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", choices=task_names(), default="dumbbell")
     p.add_argument("--strategy", default="direct")
     p.add_argument("--trajectory", type=float, help="default: the task's middle test trajectory")
     p.add_argument("--trial", type=int, default=0)
@@ -54,7 +51,7 @@ def _main(argv) -> int:
     p.add_argument("--out", help="output folder (default results/loop_gain/<task>_<strategy>_<trajectory>)")
     p.add_argument("--plot", metavar="FOLDER", help="only redraw FOLDER/loop_gain.png from its loop_gain.npz")
     p.add_argument("--table", nargs="+", metavar="FOLDER", help="only print a markdown table of saved analyses")
-    add_config_arguments(p)
+    add_config_arguments(p, task_default="dumbbell")
     args = p.parse_args(argv)
     if args.table:
         with checking("--table"):
@@ -66,7 +63,7 @@ def _main(argv) -> int:
         print(plot_loop_gain(data, Path(args.plot) / "loop_gain.png"))
         return 0
     with checking():
-        config = config_from_args(args, task=args.task)
+        config = experiment_config(args)
         config.strategies = [args.strategy]
         config = resolve(config)
         trajectory = args.trajectory if args.trajectory is not None else sorted(config.test_trajectories)[1]

@@ -28,9 +28,8 @@ import time
 from pathlib import Path
 
 from drake_tactile.artifacts import check_results_target
-from drake_tactile.cli import checking, run
-from drake_tactile.config import add_config_arguments, apply_cli_overrides, config_from_args, dump_config
-from drake_tactile.tasks import task_names
+from drake_tactile.cli import add_config_arguments, checking, experiment_config, run
+from drake_tactile.config import dump_config
 from drake_tactile.experiment import run_experiment
 from drake_tactile.resolve import defaults_applied, resolve
 from drake_tactile.trials import summary_table
@@ -44,16 +43,9 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", choices=task_names(), default=None, help="ball (default) or dumbbell")
-    add_config_arguments(p)
-    p.add_argument("--strategies", help="comma-separated subset of the strategies")
-    p.add_argument("--trials", type=int, help="trials per strategy and trajectory (default 3)")
-    p.add_argument("--seed", type=int)
-    p.add_argument("--split", choices=("test", "validation"), default=None,
-                   help="run the trials on the test (default) or the validation trajectories")
+    add_config_arguments(p, quick=True, run_flags=True)
     p.add_argument("--out", help="output folder (default results/<task>/, results/<task>_validation/ for "
                                  "--split validation); replaced only if it is empty or an earlier run's")
-    p.add_argument("--quick", action="store_true", help="short smoke run (few steps, 1 trial, 1 test trajectory)")
     p.add_argument("--export-diagrams", action="store_true", help="also refresh the repo's diagrams/ folder")
     p.add_argument("--replay", metavar="STRATEGY[,STRATEGY]",
                    help="after the run, write 3-D replays (HTML) of these strategies' first trial on each test "
@@ -64,28 +56,8 @@ def _main(argv) -> int:
     args = p.parse_args(argv)
 
     with checking():
-        overrides, args.set = args.set, []
-        config = config_from_args(args, task=args.task)
-        if args.quick:
-            config.trials = 1
-            config.test_steps = 400
-            config.data.max_steps = 800
-            for params in (config.learning.torque, config.learning.sensor, config.learning.direct):
-                params.n_epochs = 1
-        apply_cli_overrides(config, overrides)
-        if args.strategies:
-            config.strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
-        if args.split:
-            config.split = args.split
-        if args.trials is not None:
-            config.trials = args.trials
-        if args.seed is not None:
-            config.seed = args.seed
-        if args.quick and not config.test_trajectories:
-            from drake_tactile.trajectories import trajectory_names
-
-            config.test_trajectories = trajectory_names(config.task, config.trajectory)[-1:]
-        given, config = config, resolve(config)
+        given = experiment_config(args)
+        config = resolve(given)
         default_out = config.task if config.split == "test" else f"{config.task}_{config.split}"
         out = Path(args.out) if args.out else REPO / "results" / default_out
         if not args.check:

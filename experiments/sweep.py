@@ -39,9 +39,8 @@ import os
 import sys
 import time
 
-from drake_tactile.cli import InputError, checking, run
-from drake_tactile.config import ExperimentConfig, apply_cli_overrides, load_config
-from drake_tactile.tasks import task_names
+from drake_tactile.cli import InputError, add_config_arguments, checking, experiment_config, run
+from drake_tactile.config import ExperimentConfig
 from drake_tactile.sweep import UNITS, check_scheduler, make_cells, parse_grid, run_sweep, unfinished
 
 
@@ -51,19 +50,14 @@ def main(argv=None) -> int:
 
 def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--task", choices=task_names(), required=True)
+    add_config_arguments(p, task_required=True, run_flags=True)
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
                    help="a grid axis (repeat for more axes)")
-    p.add_argument("--seeds", type=int, default=1, help="seeds per grid combination (default 1)")
+    p.add_argument("--seeds", type=int, default=1, help="seeds per grid combination (default 1), from --seed on")
     p.add_argument("--out", required=True, help="output folder (resumes what it holds)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="address of an existing Dask scheduler")
     p.add_argument("--workers", type=int, default=None,
                    help="LocalCluster worker processes (default: the number of cores)")
-    p.add_argument("--config", help="YAML file of ExperimentConfig (the base config)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a base config field")
-    p.add_argument("--strategies", help="comma-separated subset of the strategies")
-    p.add_argument("--trials", type=int, default=None,
-                   help="trials per seed, strategy and trajectory (default: the config's, or 1 without --config)")
     p.add_argument("--unit", choices=UNITS, default="cell",
                    help="Dask task granularity: one task per cell (default) or per trial")
     p.add_argument("--traces", action="store_true", help="also save every trial's traces (OUT/traces/<cell_id>/)")
@@ -71,19 +65,8 @@ def _main(argv) -> int:
     args = p.parse_args(argv)
 
     with checking():
-        if args.config:
-            try:
-                config = load_config(args.config, ExperimentConfig)
-            except (FileNotFoundError, ValueError) as err:
-                raise InputError(f"--config: {err}") from None
-        else:
-            config = ExperimentConfig(trials=1)
-        config.task = args.task
-        if args.trials is not None:
-            config.trials = args.trials
-        apply_cli_overrides(config, args.set)
-        if args.strategies:
-            config.strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
+        # Without --config a sweep runs one trial a cell and seed (the seeds are the replicates).
+        config = experiment_config(args, base=ExperimentConfig(trials=1))
         if args.scheduler and args.workers is not None:
             raise InputError("--workers applies to the LocalCluster only, not to --scheduler")
         if args.workers is not None and args.workers < 1:
