@@ -48,19 +48,19 @@ from pathlib import Path
 import numpy as np
 
 from drake_tactile.artifacts import git_commit
+from drake_tactile.cache import DATA_DIR, MODEL_DIR
 from drake_tactile.config import ExcitationConfig, ExperimentConfig, config_hash, dump_config
 from drake_tactile.data import (
-    DEFAULT_CACHE_DIR,
     FORMAT_VERSION,
     Dataset,
-    _drake_version,
+    drake_version,
     load_trial,
     save_trial,
     split_alternate,
     trial_file_problem,
     trial_seed,
 )
-from drake_tactile.learning import DEFAULT_MODEL_DIR, TrainedMap, _key, _range, _train_map, nmse, train_direct
+from drake_tactile.learning import TrainedMap, fit_map, input_ranges, model_key, nmse, train_direct
 from drake_tactile.metrics import TAIL
 from drake_tactile.simulation import run_trial
 from drake_tactile.strategies import Models, build_test_rig, reset_rig
@@ -206,8 +206,8 @@ def round_params(params, X_train, Y_train):
     """``params`` with the normalisation of round 0 (the PID training data's ranges, as
     :func:`~drake_tactile.learning.make_lwpr` takes them) where it is not given, so that
     every round's map has the same parameters and the rounds differ in their data only."""
-    return dataclasses.replace(params, norm_in=list(params.norm_in) or _range(X_train).tolist(),
-                               norm_out=list(params.norm_out) or _range(Y_train).tolist())
+    return dataclasses.replace(params, norm_in=list(params.norm_in) or input_ranges(X_train).tolist(),
+                               norm_out=list(params.norm_out) or input_ranges(Y_train).tolist())
 
 
 def round_key(base: Dataset, recorded_digests: list[str], params, round_: int) -> str:
@@ -215,19 +215,19 @@ def round_key(base: Dataset, recorded_digests: list[str], params, round_: int) -
     :func:`~drake_tactile.learning.train_direct`), later rounds hash the digests of the PID
     data and of every recorded file, the parameters and the round."""
     if round_ == 0:
-        return _key("direct", base.file_digests(), params, base.input_key)
-    return _key("direct_dagger", base.file_digests() + list(recorded_digests), params, f"round {round_}{base.input_key}")
+        return model_key("direct", base.file_digests(), params, base.input_key)
+    return model_key("direct_dagger", base.file_digests() + list(recorded_digests), params, f"round {round_}{base.input_key}")
 
 
 def dagger_rounds(config: ExperimentConfig, base: Dataset, rounds: int, *, data_dir=None,
-                  model_dir=DEFAULT_MODEL_DIR, progress: bool = True) -> DaggerRound:
+                  model_dir=MODEL_DIR, progress: bool = True) -> DaggerRound:
     """The direct map after ``rounds`` rounds of aggregation (module docstring), from the
     PID dataset ``base`` (its contexts: ``learning.direct_masses``); ``config`` resolved.
     Returns the last round."""
     if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
         raise ValueError(f"rounds must be an integer >= 0, got {rounds!r}")
     params = config.learning.direct
-    data_dir = Path(data_dir) if data_dir is not None else DEFAULT_CACHE_DIR
+    data_dir = Path(data_dir) if data_dir is not None else DATA_DIR
     recorded_paths: list[Path] = []
     recorded_arrays: list[dict] = []
     digests: list[str] = []
@@ -242,7 +242,7 @@ def dagger_rounds(config: ExperimentConfig, base: Dataset, rounds: int, *, data_
         if r == 0:
             tm = train_direct(base, params, model_dir=model_dir, progress=progress)
         else:
-            tm = _train_map("direct_dagger", X_train, Y_train, X_test, Y_test, fixed,
+            tm = fit_map("direct_dagger", X_train, Y_train, X_test, Y_test, fixed,
                             round_key(base, digests, fixed, r), model_dir, progress)
         y_hat = np.asarray(tm.model.predict(X_test)).reshape(Y_test.shape)
         parts = {"all": nmse(Y_test, y_hat).tolist(), "pid": nmse(Y_test[pid_rows], y_hat[pid_rows]).tolist(),
@@ -276,7 +276,7 @@ def dagger_rounds(config: ExperimentConfig, base: Dataset, rounds: int, *, data_
                 meta = {"task": config.task, "kind": "dagger", "round": r, "parent_model_key": parent,
                         "trajectory": float(tr), "trial": int(k), "key": key, "noise_seed": seed,
                         "format_version": FORMAT_VERSION, "dagger_version": DAGGER_VERSION,
-                        "drake_version": _drake_version(), "git_commit": git_commit(), "seed": config.seed,
+                        "drake_version": drake_version(), "git_commit": git_commit(), "seed": config.seed,
                         "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
                         "config": {"scene": dump_config(config.scene), "trajectory": dump_config(config.trajectory),
                                    "pid": dump_config(config.pid), "data": dump_config(config.data),

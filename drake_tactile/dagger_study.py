@@ -17,7 +17,7 @@ import numpy as np
 from drake_tactile.artifacts import atomic_write_text, git_commit, strict_json_dumps, versions
 from drake_tactile.cli import worker_pool
 from drake_tactile.config import ExperimentConfig, config_hash, dump_config
-from drake_tactile.learning import DEFAULT_MODEL_DIR
+from drake_tactile.cache import MODEL_DIR
 from drake_tactile.lwpr import LWPR
 from drake_tactile.metrics import TAIL, mean_sd
 from drake_tactile.models import prepare_models
@@ -165,7 +165,7 @@ def run_study(config: ExperimentConfig, rounds: int, out_dir, *, progress: bool 
         models, regression = prepare_models(cfg, progress=progress)
         t_models = time.perf_counter() - t0
         reg = regression["direct"]
-        model_path = DEFAULT_MODEL_DIR / reg["model_file"]
+        model_path = MODEL_DIR / reg["model_file"]
         t0 = time.perf_counter()
         ev = evaluate(cfg, "direct", model_path)
         entry = {"round": r, "config_hash": h, "samples": reg["samples"], "training_samples": reg["training_samples"],

@@ -39,7 +39,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import io
-import json
 import sys
 import time
 import zipfile
@@ -52,7 +51,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from drake_tactile.artifacts import atomic_write, git_commit
+from drake_tactile.artifacts import git_commit
+from drake_tactile.cache import DATA_DIR, Entry, EntryProblem
 from drake_tactile.cli import worker_pool
 from drake_tactile.config import (
     DataConfig,
@@ -80,8 +80,6 @@ from drake_tactile.trajectories import (
     training_trajectories,
 )
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_CACHE_DIR = REPO_ROOT / ".cache" / "data"
 ARRAYS = ("q", "v", "vdot", "tau", "s", "mass", "t")
 """The arrays of every data file, in this order."""
 COLUMNS = {"q": 3, "v": 3, "vdot": 3, "tau": 3, "s": 5, "mass": None, "t": None}
@@ -255,7 +253,8 @@ def tracking_errors(rig: CollectionRig, arrays: dict) -> dict:
 # --------------------------------------------------------------------------- files
 
 
-def _drake_version() -> str:
+def drake_version() -> str:
+    """The installed Drake's version (provenance of a recording)."""
     try:
         from importlib.metadata import version
 
@@ -315,15 +314,19 @@ def npz_bytes(arrays: dict, names=ARRAYS) -> bytes:
     return buf.getvalue()
 
 
+def trial_entry(path) -> Entry:
+    """The cache entry of a data file: the npz and its .json metadata (``npz_sha256``)."""
+    return Entry(Path(path), digest_field="npz_sha256")
+
+
 def save_trial(path: Path, arrays: dict, metadata: dict) -> Path:
     """Writes ``path`` (.npz, exactly :data:`ARRAYS`, checked by :func:`check_trial_arrays`)
-    and its .json metadata, with ``npz_sha256`` and ``n_samples`` added, atomically."""
+    and its .json metadata, with ``npz_sha256``, ``bytes`` and ``n_samples`` added, each
+    atomically (the metadata first: an interrupted write leaves an entry that reads as
+    damaged)."""
     path = Path(path)
     n = check_trial_arrays(arrays, f"{path} (recorded data)")
-    data = npz_bytes(arrays)
-    metadata = dict(metadata, n_samples=n, npz_sha256=hashlib.sha256(data).hexdigest())
-    atomic_write(path.with_suffix(".json"), lambda f: f.write(json.dumps(metadata, indent=1).encode()))
-    atomic_write(path, lambda f: f.write(data))
+    trial_entry(path).write(npz_bytes(arrays), dict(metadata, n_samples=n), sidecar_first=True)
     return path
 
 
@@ -331,19 +334,16 @@ def load_trial(path) -> tuple[dict, dict]:
     """(arrays, metadata) of a data file written by :func:`save_trial`, checked: the
     metadata is a JSON object with ``npz_sha256``, the npz is readable with the arrays
     :func:`check_trial_arrays` accepts, ``n_samples`` and ``key`` (if recorded) match, and
-    the npz's sha256 is ``npz_sha256``. Raises :class:`InvalidDataFile` naming the file and
-    the reason (``FileNotFoundError`` if the npz does not exist)."""
+    the npz's sha256 is ``npz_sha256`` (drake_tactile.cache.Entry). Raises
+    :class:`InvalidDataFile` naming the file and the reason (``FileNotFoundError`` if the
+    npz does not exist)."""
     path = Path(path)
+    entry = trial_entry(path)
     data = path.read_bytes()
-    meta_path = path.with_suffix(".json")
     try:
-        metadata = json.loads(meta_path.read_text())
-    except FileNotFoundError:
-        raise InvalidDataFile(f"{path}: metadata file {meta_path.name} missing") from None
-    except (OSError, ValueError) as err:
-        raise InvalidDataFile(f"{meta_path}: unreadable metadata ({type(err).__name__}: {err})") from None
-    if not isinstance(metadata, dict) or not isinstance(metadata.get("npz_sha256"), str):
-        raise InvalidDataFile(f"{meta_path}: metadata without an npz_sha256 content digest")
+        metadata = entry.read_sidecar()
+    except EntryProblem as err:
+        raise InvalidDataFile(str(err)) from None
     if not data:
         raise InvalidDataFile(f"{path}: empty file")
     try:
@@ -365,10 +365,10 @@ def load_trial(path) -> tuple[dict, dict]:
     key = metadata.get("key")
     if key is not None and not path.stem.endswith(str(key)):
         raise InvalidDataFile(f"{path}: metadata key {key!r} is not this file's")
-    digest = hashlib.sha256(data).hexdigest()
-    if digest != metadata["npz_sha256"]:
-        raise InvalidDataFile(f"{path}: content sha256 {digest[:12]}... does not match its metadata "
-                              f"({metadata['npz_sha256'][:12]}...): changed since it was recorded")
+    try:
+        entry.check_digest(data, metadata)
+    except EntryProblem as err:
+        raise InvalidDataFile(str(err)) from None
     return arrays, metadata
 
 
@@ -409,7 +409,7 @@ def _collect_one(job) -> tuple[str, float, dict]:
         "key": key,
         "noise_seed": seed,
         "format_version": FORMAT_VERSION,
-        "drake_version": _drake_version(),
+        "drake_version": drake_version(),
         "git_commit": git_commit(),
         "seed": configs.seed,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S"),
@@ -470,7 +470,7 @@ def collect(
     if trajectories is None:
         trajectories = training_trajectories(task, configs.trajectory)
     trajectories = [parse_trajectory(task, tr, configs.trajectory) for tr in trajectories]
-    cache_dir = Path(cache_dir) if cache_dir is not None else DEFAULT_CACHE_DIR
+    cache_dir = Path(cache_dir) if cache_dir is not None else DATA_DIR
     jobs, paths = [], []
     for m in masses:
         for tr in trajectories:

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_tactile.artifacts import atomic_write_bytes, atomic_write_text
+from drake_tactile.cache import MODEL_DIR, Entry, EntryProblem, entry_problem
 from drake_tactile.config import LwprParams, dump_config
 from drake_tactile.data import Dataset, split_alternate
 from drake_tactile.linear_in_mass import LinearInMassModel
@@ -38,8 +38,6 @@ from drake_tactile.lwpr import LWPR
 from drake_tactile.lwpr._fileformat import FORMAT as LWPR_FORMAT
 from drake_tactile.progress import Progress
 
-REPO_ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_MODEL_DIR = REPO_ROOT / ".cache" / "models"
 MODEL_CACHE_VERSION = 1
 """Bumped when training changes meaning (a new key for every cached model)."""
 
@@ -50,7 +48,7 @@ def nmse(y_true: np.ndarray, y_pred: np.ndarray) -> np.ndarray:
     return np.mean((y_true - y_pred) ** 2, axis=0) / np.var(y_true, axis=0)
 
 
-def _range(a: np.ndarray) -> np.ndarray:
+def input_ranges(a: np.ndarray) -> np.ndarray:
     r = np.ptp(a, axis=0)
     return np.where(r > 0, r, 1.0)
 
@@ -58,8 +56,8 @@ def _range(a: np.ndarray) -> np.ndarray:
 def make_lwpr(params: LwprParams, X: np.ndarray, Y: np.ndarray) -> LWPR:
     """An unfitted LWPR with ``params``; norms from the data's ranges unless given."""
     kw = {f.name: getattr(params, f.name) for f in dataclasses.fields(params)}
-    norm_in = np.asarray(kw.pop("norm_in") or _range(X), dtype=float)
-    norm_out = np.asarray(kw.pop("norm_out") or _range(Y), dtype=float)
+    norm_in = np.asarray(kw.pop("norm_in") or input_ranges(X), dtype=float)
+    norm_out = np.asarray(kw.pop("norm_out") or input_ranges(Y), dtype=float)
     seed = kw.pop("seed")
     d_acc, d_sensor = kw.pop("init_D_acc"), kw.pop("init_D_sensor")
     n = X.shape[1]
@@ -86,7 +84,7 @@ class TrainedMap:
     """The model's file in the model cache."""
 
 
-def _key(kind: str, digests, params: LwprParams, extra: str = "") -> str:
+def model_key(kind: str, digests, params: LwprParams, extra: str = "") -> str:
     """Model cache key: the cache version, the LWPR format, ``kind``, the sha256 of each
     training data file (``Dataset.file_digests``) in order, the parameters and ``extra``."""
     h = hashlib.sha256()
@@ -100,51 +98,28 @@ def _key(kind: str, digests, params: LwprParams, extra: str = "") -> str:
     return h.hexdigest()[:16]
 
 
-def _cached_model(path: Path, meta_path: Path, n_in: int, n_out: int):
-    """(model, train_seconds, None, meta) of a usable cached model, (None, None, reason,
-    None) of an unusable one, (None, None, None, None) if there is none."""
-    if not (path.exists() or meta_path.exists()):
-        return None, None, None, None
-
-    def unusable(where: Path, why: str):
-        return None, None, f"{where}: {why}", None
-
-    try:
-        meta = json.loads(meta_path.read_text())
-    except (OSError, ValueError) as err:
-        return unusable(meta_path, f"unreadable ({type(err).__name__}: {' '.join(str(err).split())})")
-    try:
-        data = path.read_bytes()
-    except OSError as err:
-        return unusable(path, f"unreadable ({type(err).__name__}: {err.strerror or err})")
-    if not isinstance(meta, dict) or meta.get("version") != MODEL_CACHE_VERSION \
-            or not isinstance(meta.get("sha256"), str):
-        return unusable(meta_path, f"lacks the version {MODEL_CACHE_VERSION} record with a sha256")
-    seconds = meta.get("train_seconds")
-    if not isinstance(seconds, (int, float)) or not math.isfinite(seconds) or seconds < 0:
-        return unusable(meta_path, f"train_seconds {seconds!r} is not a duration")
-    digest = hashlib.sha256(data).hexdigest()
-    if digest != meta["sha256"]:
-        return unusable(path, f"content sha256 {digest[:12]}... ({len(data)} bytes) differs from the one recorded "
-                              f"at save in {meta_path.name} ({meta['sha256'][:12]}..., {meta.get('bytes')} bytes)")
-    try:
+def _model_parser(n_in: int, n_out: int, path: Path):
+    """``parse(content, sidecar)`` of a cached model for :func:`drake_tactile.cache.entry_problem`:
+    the sidecar of this cache version with a training time, a model file LWPR accepts, of
+    the map's input and output sizes."""
+    def parse(data: bytes, meta: dict) -> LWPR:
+        if meta.get("version") != MODEL_CACHE_VERSION:
+            raise EntryProblem(f"{path.with_suffix('.json')}: lacks the version {MODEL_CACHE_VERSION} record")
+        seconds = meta.get("train_seconds")
+        if not isinstance(seconds, (int, float)) or not math.isfinite(seconds) or seconds < 0:
+            raise EntryProblem(f"{path.with_suffix('.json')}: train_seconds {seconds!r} is not a duration")
         model = LWPR.from_bytes(data, source=str(path))
-    except ValueError as err:
-        return None, None, str(err), None
-    if model.n_features_in_ != n_in or model.n_outputs_ != n_out or model._y1d:
-        return unusable(path, f"model maps {model.n_features_in_} -> {model.n_outputs_}, the map needs "
-                              f"{n_in} -> {n_out}")
-    return model, float(seconds), None, meta
+        if model.n_features_in_ != n_in or model.n_outputs_ != n_out or model._y1d:
+            raise EntryProblem(f"{path}: model maps {model.n_features_in_} -> {model.n_outputs_}, the map needs "
+                               f"{n_in} -> {n_out}")
+        return model
+
+    return parse
 
 
-def _save_model(path: Path, meta_path: Path, model: LWPR, kind: str, params: LwprParams, seconds: float,
-                held_out: dict) -> None:
-    data = model.to_bytes()
-    atomic_write_bytes(path, data)
-    atomic_write_text(meta_path, json.dumps({
-        "kind": kind, "version": MODEL_CACHE_VERSION, "sha256": hashlib.sha256(data).hexdigest(),
-        "bytes": len(data), "n_in": model.n_features_in_, "n_out": model.n_outputs_,
-        "train_seconds": seconds, "params": dump_config(params), "held_out": held_out}))
+def _model_sidecar(model: LWPR, kind: str, params: LwprParams, seconds: float, held_out: dict) -> dict:
+    return {"kind": kind, "version": MODEL_CACHE_VERSION, "n_in": model.n_features_in_, "n_out": model.n_outputs_,
+            "train_seconds": seconds, "params": dump_config(params), "held_out": held_out}
 
 
 def _held_out_digest(X_test: np.ndarray, Y_test: np.ndarray, plain) -> str:
@@ -183,24 +158,27 @@ def _held_out_nmse(Y_test, y_hat, plain) -> tuple:
 
 
 def train_map(kind: str, X: np.ndarray, Y: np.ndarray, params: LwprParams, key: str,
-              model_dir: Path = DEFAULT_MODEL_DIR, progress: bool = True, plain=None) -> TrainedMap:
+              model_dir: Path = MODEL_DIR, progress: bool = True, plain=None) -> TrainedMap:
     """Fits (or loads the cached) LWPR on the even samples of (X, Y), tests on the odd
     (``plain``: a mask of the rows of X from the task's own trajectories, for ``nmse_plain``)."""
-    return _train_map(kind, X[0::2], Y[0::2], X[1::2], Y[1::2], params, key, model_dir, progress,
+    return fit_map(kind, X[0::2], Y[0::2], X[1::2], Y[1::2], params, key, model_dir, progress,
                       None if plain is None else np.asarray(plain, dtype=bool)[1::2])
 
 
-def _train_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain=None,
+def fit_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain=None,
                fit=None) -> TrainedMap:
     """``plain``: optional boolean mask of the held-out rows from the task's own trajectories
     (their nMSE becomes ``nmse_plain``). ``fit(model, X, Y, on_epoch)``: how an uncached
     model is fitted (default ``model.fit``)."""
     path = Path(model_dir) / f"{kind}_{key}.lwpr.npz"
-    meta_path = path.with_suffix(".json")
+    entry = Entry(path)
     t0 = time.perf_counter()
-    model, train_seconds, problem, meta = _cached_model(path, meta_path, X_train.shape[1], Y_train.shape[1])
+    model = meta = problem = None
+    if entry.exists():
+        model, meta, problem = entry_problem(entry, _model_parser(X_train.shape[1], Y_train.shape[1], path))
     digest = _held_out_digest(X_test, Y_test, plain)
     err = err_plain = None
+    train_seconds = None if meta is None else float(meta["train_seconds"])
     if model is not None:
         # The file's digest matched: the model is the one saved, whose held-out nMSE (finite
         # predictions) was recorded with it for this held-out data; otherwise predict once.
@@ -213,8 +191,7 @@ def _train_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, p
                 model, problem = None, f"{path}: non-finite predictions on the held-out data"
             else:
                 err, err_plain = _held_out_nmse(Y_test, y_hat, plain)
-                atomic_write_text(meta_path, json.dumps(dict(meta, held_out={
-                    "sha256": digest, "nmse": err, "nmse_plain": err_plain})))
+                entry.update_sidecar(dict(meta, held_out={"sha256": digest, "nmse": err, "nmse_plain": err_plain}))
     cached = model is not None
     if problem is not None:
         print(f"  {kind}: cached model unusable: {problem}; retraining", file=sys.stderr, flush=True)
@@ -228,8 +205,8 @@ def _train_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, p
                 fit(model, X_train, Y_train, lambda k: bar.update(1))
         train_seconds = time.perf_counter() - t0
         err, err_plain = _held_out_nmse(Y_test, model.predict(X_test), plain)
-        _save_model(path, meta_path, model, kind, params, train_seconds,
-                    {"sha256": digest, "nmse": err, "nmse_plain": err_plain})
+        entry.write(model.to_bytes(), _model_sidecar(model, kind, params, train_seconds,
+                                                     {"sha256": digest, "nmse": err, "nmse_plain": err_plain}))
     rfs = [int(n) for n in np.atleast_1d(model.n_receptive_fields_)]
     if progress:
         how = "loaded" if cached else f"trained in {train_seconds:.1f} s"
@@ -265,14 +242,14 @@ def evaluate_map(tm: TrainedMap, data_paths, load_xy, progress: bool = True, lab
 
 
 def train_linear_in_mass(kind: str, dataset: Dataset, target: str, params: LwprParams, m1: float, m2: float,
-                         noise_var: float = 0.0, model_dir: Path = DEFAULT_MODEL_DIR, progress: bool = True):
+                         noise_var: float = 0.0, model_dir: Path = MODEL_DIR, progress: bool = True):
     """Two maps x -> ``target`` ('tau' or 's') at the labelled masses m1, m2, combined into a
     :class:`LinearInMassModel` (g, h = eq. 9, or s0, phi = eq. 14)."""
     maps = []
     for m in (m1, m2):
         i = dataset.masses.index(m)
         X, Y = dataset.x(i), dataset.contexts[i][target]
-        tm = train_map(f"{kind}_m{m:g}", X, Y, params, _key(kind, dataset.context_digests(i), params, dataset.input_key),
+        tm = train_map(f"{kind}_m{m:g}", X, Y, params, model_key(kind, dataset.context_digests(i), params, dataset.input_key),
                        model_dir,
                        progress, plain=dataset.plain[i] if dataset.copies else None)
         if dataset.copies:
@@ -285,10 +262,10 @@ def train_linear_in_mass(kind: str, dataset: Dataset, target: str, params: LwprP
 
 
 def _direct_key(dataset: Dataset, params: LwprParams) -> str:
-    return _key("direct", dataset.file_digests(), params, dataset.input_key)
+    return model_key("direct", dataset.file_digests(), params, dataset.input_key)
 
 
-def direct_model_path(dataset: Dataset, params: LwprParams, model_dir: Path = DEFAULT_MODEL_DIR) -> Path:
+def direct_model_path(dataset: Dataset, params: LwprParams, model_dir: Path = MODEL_DIR) -> Path:
     """Where :func:`train_direct` caches the direct map of ``dataset`` and ``params``."""
     return Path(model_dir) / f"direct_{_direct_key(dataset, params)}.lwpr.npz"
 
@@ -304,12 +281,12 @@ def _direct_xy(dataset: Dataset):
     return X_train, Y_train, X_test, Y_test, plain
 
 
-def direct_part_path(dataset: Dataset, params: LwprParams, columns, model_dir: Path = DEFAULT_MODEL_DIR) -> Path:
+def direct_part_path(dataset: Dataset, params: LwprParams, columns, model_dir: Path = MODEL_DIR) -> Path:
     """Where :func:`train_direct_part` leaves the direct map's outputs ``columns``."""
     return Path(model_dir) / f"direct_{_direct_key(dataset, params)}.part{'-'.join(str(c) for c in columns)}.lwpr.npz"
 
 
-def train_direct_part(dataset: Dataset, params: LwprParams, columns, model_dir: Path = DEFAULT_MODEL_DIR) -> Path:
+def train_direct_part(dataset: Dataset, params: LwprParams, columns, model_dir: Path = MODEL_DIR) -> Path:
     """Fits the direct map's outputs ``columns`` alone (``LWPR.output_model``) and saves them
     to :func:`direct_part_path`, for a :func:`train_direct` in another process to join
     (``helper_columns``). Returns the path."""
@@ -322,7 +299,7 @@ def train_direct_part(dataset: Dataset, params: LwprParams, columns, model_dir: 
     return path
 
 
-def train_direct(dataset: Dataset, params: LwprParams, model_dir: Path = DEFAULT_MODEL_DIR, progress: bool = True,
+def train_direct(dataset: Dataset, params: LwprParams, model_dir: Path = MODEL_DIR, progress: bool = True,
                  helper_columns=(), wait_helper=None):
     """The direct map (x, s) -> tau on all contexts of ``dataset``, unlabelled. The paper's
     split is applied per context (even samples of every context train).
@@ -357,7 +334,7 @@ def train_direct(dataset: Dataset, params: LwprParams, model_dir: Path = DEFAULT
                 other = model.output_model(helper_columns).fit(X, Y[:, helper_columns])
                 model.join_outputs([(mine, here), (helper_columns, other)])
             path.unlink(missing_ok=True)
-    return _train_map("direct", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain, fit)
+    return fit_map("direct", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain, fit)
 
 
 def structured_labels(model, dataset: Dataset, i: int) -> np.ndarray:
@@ -367,7 +344,7 @@ def structured_labels(model, dataset: Dataset, i: int) -> np.ndarray:
 
 
 def train_direct_structured(dataset: Dataset, params: LwprParams, scene_config, pad_damping: bool = True,
-                            rate_cutoff_hz: float = 0.0, model_dir: Path = DEFAULT_MODEL_DIR, progress: bool = True):
+                            rate_cutoff_hz: float = 0.0, model_dir: Path = MODEL_DIR, progress: bool = True):
     """The structured direct map (drake_tactile/structured_direct.py) on all contexts of
     ``dataset``, unlabelled: its learned part mu_0 x -> tau - T(q) s, the paper's split per
     context. Returns (:class:`~drake_tactile.structured_direct.StructuredDirectModel`,
@@ -385,9 +362,9 @@ def train_direct_structured(dataset: Dataset, params: LwprParams, scene_config, 
     plain = np.concatenate([np.asarray(dataset.plain[i], dtype=bool)[1::2] for i in range(len(dataset.masses))]) \
         if dataset.copies else None
     # The key: the data, the parameters and what T depends on (the pads and the arm's kinematics).
-    key = _key("direct_structured", dataset.file_digests(), params,
+    key = model_key("direct_structured", dataset.file_digests(), params,
                extra=f"T: {dump_config(dataclasses.replace(scene_config, initial_mass=0.0))}; r: {model.rate_weight!r}; "
                      f"a: {model.rate_pole!r}{dataset.input_key}")
-    tm = _train_map("direct_structured", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain)
+    tm = fit_map("direct_structured", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain)
     model.arm = tm.model
     return model, tm

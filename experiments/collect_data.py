@@ -23,7 +23,8 @@ if __name__ == "__main__":
     preload_fast_allocator()  # re-executes on a faster malloc if one is installed, before the heavy imports
 
 from drake_tactile.cli import add_config_arguments, checking, experiment_config, run  # noqa: E402
-from drake_tactile.data import DEFAULT_CACHE_DIR, collect  # noqa: E402
+from drake_tactile.cache import DATA_DIR  # noqa: E402
+from drake_tactile.data import collect  # noqa: E402
 from drake_tactile.resolve import collection_configs, resolve  # noqa: E402
 from drake_tactile.trajectories import joint_trajectory, parse_trajectory  # noqa: E402
 
@@ -52,7 +53,7 @@ def _main(argv) -> int:
     p.add_argument("--trajectories", default=None,
                    help="comma list (ball: size scales or small/medium/big; dumbbell: heights or low/middle/high); "
                         "default: the two training trajectories")
-    p.add_argument("--out", default=str(DEFAULT_CACHE_DIR), help="data/cache directory (default %(default)s)")
+    p.add_argument("--out", default=str(DATA_DIR), help="data/cache directory (default %(default)s)")
     p.add_argument("--workers", type=int, help="worker processes (default data.workers)")
     add_config_arguments(p, task_required=True)
     args = p.parse_args(argv)

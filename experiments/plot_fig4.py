@@ -12,7 +12,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from drake_tactile.cli import run  # noqa: E402
-from drake_tactile.data import DEFAULT_CACHE_DIR, collect  # noqa: E402
+from drake_tactile.cache import DATA_DIR  # noqa: E402
+from drake_tactile.data import collect  # noqa: E402
 from drake_tactile.plots import plot_sensor_projection  # noqa: E402
 
 
@@ -24,7 +25,7 @@ def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--masses", default="0.005,0.01,0.02,0.03")
     p.add_argument("--trajectory", default="1.0", help="size scale of the eight")
-    p.add_argument("--data", default=str(DEFAULT_CACHE_DIR), help="data/cache directory")
+    p.add_argument("--data", default=str(DATA_DIR), help="data/cache directory")
     p.add_argument("--out", default="results/fig4_sensor_projection.png")
     args = p.parse_args(argv)
     masses = [float(m) for m in args.masses.split(",")]

@@ -87,10 +87,10 @@ DATA_CASES = {
     "dropped array": (lambda p: _rewrite(p, mass=None), "missing ['mass']"),
     "NaN torques": (lambda p: _rewrite(p, tau=_nan_rows), "array 'tau': non-finite value at sample 10"),
     "NaN torques, digest updated": (_nan_with_matching_digest, "array 'tau': non-finite value at sample 10"),
-    "content changed": (lambda p: _rewrite(p, tau=lambda t: t * 1.01), "does not match its metadata"),
-    "metadata missing": (lambda p: p.with_suffix(".json").unlink(), "metadata file"),
-    "metadata garbage": (lambda p: p.with_suffix(".json").write_text("{"), "unreadable metadata"),
-    "metadata without digest": (lambda p: _json_set(p, npz_sha256=None), "without an npz_sha256"),
+    "content changed": (lambda p: _rewrite(p, tau=lambda t: t * 1.01), "changed since it was written"),
+    "metadata missing": (lambda p: p.with_suffix(".json").unlink(), "unreadable (FileNotFoundError"),
+    "metadata garbage": (lambda p: p.with_suffix(".json").write_text("{"), "unreadable (JSONDecodeError"),
+    "metadata without digest": (lambda p: _json_set(p, npz_sha256=None), "lacks the npz_sha256 record"),
     "sample count": (lambda p: _json_set(p, n_samples=301), "metadata says 301"),
 }
 
@@ -155,17 +155,17 @@ def test_model_key_follows_data_content(cache, tmp_path, capsys):
     assert [m.cached for m in second] == [True, False]
     assert capsys.readouterr().err == ""  # a new key, not a damaged entry
     d = ds.context_digests(0)
-    assert learning._key("torque", d, PARAMS) == learning._key("torque", list(d), PARAMS)
-    assert learning._key("torque", d, PARAMS) != learning._key("sensor", d, PARAMS)
+    assert learning.model_key("torque", d, PARAMS) == learning.model_key("torque", list(d), PARAMS)
+    assert learning.model_key("torque", d, PARAMS) != learning.model_key("sensor", d, PARAMS)
 
 
 def test_model_key_has_a_version(monkeypatch):
     d = ["0" * 64]
-    k = learning._key("torque", d, PARAMS)
+    k = learning.model_key("torque", d, PARAMS)
     monkeypatch.setattr(learning, "MODEL_CACHE_VERSION", learning.MODEL_CACHE_VERSION + 1)
-    assert learning._key("torque", d, PARAMS) != k
+    assert learning.model_key("torque", d, PARAMS) != k
     with pytest.raises(ValueError, match="sha256"):
-        learning._key("torque", ["file.npz"], PARAMS)
+        learning.model_key("torque", ["file.npz"], PARAMS)
 
 
 def test_nan_data_does_not_reuse_a_stale_model(cache, tmp_path, capsys):

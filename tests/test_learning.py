@@ -52,7 +52,7 @@ def test_cached_model_reuses_its_recorded_held_out_nmse(tmp_path, monkeypatch):
     predicted once and then recorded."""
     import json
 
-    from drake_tactile.learning import _train_map
+    from drake_tactile.learning import fit_map
     from drake_tactile.lwpr import LWPR
 
     rng = np.random.default_rng(1)
@@ -74,7 +74,7 @@ def test_cached_model_reuses_its_recorded_held_out_nmse(tmp_path, monkeypatch):
     again = train_map("toy", X, Y, params, "k2", model_dir=tmp_path, progress=False)
     assert again.cached and again.nmse_test == by_hand and calls == []
     # different held-out samples under the same key: predicted (and that record kept)
-    other = _train_map("toy", X[0::2], Y[0::2], X[1::2][:50], Y[1::2][:50], params, "k2", tmp_path, False)
+    other = fit_map("toy", X[0::2], Y[0::2], X[1::2][:50], Y[1::2][:50], params, "k2", tmp_path, False)
     assert other.cached and len(calls) == 1
     assert other.nmse_test == nmse(Y[1::2][:50], first.model.predict(X[1::2][:50]).reshape(-1, 1)).tolist()
     # a record written before held-out results were kept: predicted once, then recorded
