@@ -43,7 +43,7 @@ from drake_tactile.resolve import resolve
 from drake_tactile.trials import mass_schedule
 from drake_tactile.simulation import run_trial
 from drake_tactile.station import make_station
-from drake_tactile.strategies import build_test_rig, reset_rig
+from drake_tactile.strategies import build_rig, reset_rig
 from drake_tactile.systems.kalman import kalman_mass_update, lwpr_kalman_update
 from drake_tactile.trajectories import joint_trajectory
 from step_cost import bare_plant  # benchmarks/ is the script directory
@@ -105,7 +105,7 @@ def main() -> None:
 
     rigs = {}
     for s in cfg.strategies:
-        rig = rigs[s] = build_test_rig(s, cfg, jt, models)
+        rig = rigs[s] = build_rig(s, cfg, jt, models)
         subjects[s] = (rig.simulator, lambda rig=rig: reset_rig(rig, cfg, masses[0], seed=0),
                        lambda k, rig=rig: rig.station.set_object_mass(rig.simulator.get_mutable_context(), masses[k]))
 

@@ -37,7 +37,7 @@ from drake_tactile.pid import hold_torque
 from drake_tactile.scene import build_scene, set_object_mass, settled_state
 from drake_tactile.simulation import run_trial
 from drake_tactile.station import make_station
-from drake_tactile.strategies import build_test_rig, reset_rig
+from drake_tactile.strategies import build_rig, reset_rig
 from drake_tactile.trajectories import joint_trajectory
 
 
@@ -125,7 +125,7 @@ def main() -> None:
     subjects["station_alone"] = (reset_station, lambda steps: run_trial(
         station_sim, station, steps, lambda k, t: masses[k]))
     for strategy in cfg.strategies:
-        rig = build_test_rig(strategy, cfg, jt, models)
+        rig = build_rig(strategy, cfg, jt, models)
         subjects[strategy] = (lambda rig=rig: reset_rig(rig, cfg, masses[0], seed=0),
                               lambda steps, rig=rig: run_trial(rig.simulator, rig.station, steps,
                                                                lambda k, t: masses[k]))

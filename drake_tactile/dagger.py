@@ -2,7 +2,7 @@
 
 The direct map (sec. 5; ``learning.direct``) is trained on PID data, but in closed loop it
 drives the arm to states the PID never visited. Round r = 1 .. R here runs the ``direct``
-strategy's own test rig (:func:`~drake_tactile.strategies.build_test_rig`) with the map of
+strategy's own test rig (:func:`~drake_tactile.strategies.build_rig`) with the map of
 round r - 1 on the **training** trajectories only, under the experiment's mass schedule
 (``config.schedule``: the states the learned controller visits at test, mass changing
 during the motion), ``learning.direct_dagger_trials`` trials per trajectory, each seeded
@@ -63,7 +63,7 @@ from drake_tactile.data import (
 from drake_tactile.learning import TrainedMap, fit_map, input_ranges, model_key, nmse, train_direct
 from drake_tactile.metrics import TAIL
 from drake_tactile.simulation import run_trial
-from drake_tactile.strategies import Models, build_test_rig, reset_rig
+from drake_tactile.strategies import Models, build_rig, reset_rig
 from drake_tactile.trajectories import arm_kinematics, joint_trajectory
 from drake_tactile.trials import TrialFailure, mass_schedule
 
@@ -132,7 +132,7 @@ def record_dagger_trial(config: ExperimentConfig, direct_model, trajectory: floa
     n_steps = jt.n_steps if config.data.max_steps <= 0 else min(jt.n_steps, config.data.max_steps)
     masses = mass_schedule(config, jt.n_steps)[:n_steps]
     if rig is None:
-        rig = build_test_rig("direct", config, jt, Models(direct=direct_model), log_ports=RECORDED_PORTS)
+        rig = build_rig("direct", config, jt, Models(direct=direct_model), log_ports=RECORDED_PORTS)
     reset_rig(rig, config, masses[0], seed)
     context = rig.simulator.get_context()
     offset = float(np.linalg.norm(rig.scene.object_displacement(rig.station.plant_context(context))))

@@ -47,9 +47,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
 
 from drake_tactile.artifacts import git_commit
 from drake_tactile.cache import DATA_DIR, Entry, EntryProblem
@@ -57,6 +54,7 @@ from drake_tactile.cli import worker_pool
 from drake_tactile.config import (
     DataConfig,
     ExcitationConfig,
+    ExperimentConfig,
     PidConfig,
     SceneConfig,
     SensingConfig,
@@ -64,15 +62,13 @@ from drake_tactile.config import (
     config_hash,
     dump_config,
 )
-from drake_tactile.pid import add_pid, set_pid_integral
 from drake_tactile.progress import Progress
 from drake_tactile.sensing import canonical_sensing
 from drake_tactile.simulation import run_trial
-from drake_tactile.station import Station, make_station
+from drake_tactile.strategies import Models, Rig, build_rig, reset_rig
 from drake_tactile.tasks import check_task
 from drake_tactile.trajectories import (
     JointTrajectory,
-    add_desired_state_source,
     arm_kinematics,
     excited_trajectory,
     joint_trajectory,
@@ -148,62 +144,42 @@ def trial_trajectory(task: str, trajectory: float, configs: CollectionConfigs, c
 # --------------------------------------------------------------------------- diagram
 
 
-@dataclass
-class CollectionRig:
-    """The PID data-collection diagram of one trajectory, with handles."""
-
-    diagram: object
-    station: Station
-    jt: JointTrajectory
-    pid: object
-    loggers: dict
-    """VectorLogSinks of the station's ``arm.sample``, ``arm.torque_measured`` and ``tactile.s``."""
-    simulator: Simulator
-
-    @property
-    def scene(self):
-        return self.station.scene
+def collection_config(task: str, configs: CollectionConfigs) -> ExperimentConfig:
+    """The experiment config of a PID recording: the station and path of ``configs``, the
+    training PID at its full gains with its integral and no feed-forward (the
+    ``pid_low_gain`` strategy at feedback fraction 1), no push."""
+    config = ExperimentConfig(task=task, scene=configs.scene(task), trajectory=configs.trajectory, pid=configs.pid,
+                              data=configs.data, sensing=configs.sensing, seed=configs.seed)
+    config.control.feedback_fraction = 1.0
+    return config
 
 
-def build_collection_rig(task: str, jt: JointTrajectory, configs: CollectionConfigs) -> CollectionRig:
-    """station + TrajectorySource -> PidController (on ``arm.state_measured``) -> station;
-    a VectorLogSink per measured signal, published every step."""
+COLLECTION_LOGS = ("arm.sample", "arm.torque_measured")
+"""The station ports a recording logs besides the pads (``s``): the sample and the torque
+as the sensors read them."""
+
+
+def build_collection_rig(task: str, jt: JointTrajectory, configs: CollectionConfigs) -> Rig:
+    """The rig of a PID recording (:func:`collection_config`), built as every test rig is
+    (:func:`~drake_tactile.strategies.build_rig`), logging :data:`COLLECTION_LOGS`."""
     scene_config = configs.scene(task)
-    dt = scene_config.time_step
-    if abs(configs.trajectory.time_step - dt) > 1e-15:
-        raise ValueError(f"trajectory time_step {configs.trajectory.time_step} != plant time_step {dt}")
-    builder = DiagramBuilder()
-    station = make_station(builder, scene_config, configs.sensing)
-    _, demux = add_desired_state_source(builder, jt.traj)
-    pid = add_pid(builder, station, demux.get_output_port(0), configs.pid)
-    loggers = {
-        "x": LogVectorOutput(station.GetOutputPort("arm.sample"), builder, dt),
-        "tau": LogVectorOutput(station.GetOutputPort("arm.torque_measured"), builder, dt),
-        "s": LogVectorOutput(station.GetOutputPort("tactile.s"), builder, dt),
-    }
-    for name, logger in loggers.items():
-        logger.set_name(f"log_{name}")
-    diagram = builder.Build()
-    diagram.set_name(f"pid_collection_{task}")
-    return CollectionRig(diagram, station, jt, pid, loggers, Simulator(diagram))
+    if abs(configs.trajectory.time_step - scene_config.time_step) > 1e-15:
+        raise ValueError(f"trajectory time_step {configs.trajectory.time_step} != plant time_step "
+                         f"{scene_config.time_step}")
+    rig = build_rig("pid_low_gain", collection_config(task, configs), jt, Models(), log_ports=COLLECTION_LOGS)
+    rig.diagram.set_name(f"pid_collection_{task}")
+    return rig
 
 
-def initialize_trial(rig: CollectionRig, mass: float, seed: int = 0) -> np.ndarray:
-    """Sets the rig's context for a trial at ``mass``: the station reset (pads and object at
-    rest with the arm still at the trajectory's start pose, sensors latched and seeded from
-    ``seed``), the PID integral holding the arm against gravity. Returns the hold torque."""
-    context = rig.simulator.get_mutable_context()
-    context.SetTime(0.0)
-    rig.diagram.SetDefaultContext(context)
-    tau_hold = rig.station.reset(context, rig.jt.q0(), check_mass(mass), seed)
-    set_pid_integral(rig.pid, rig.pid.GetMyMutableContextFromRoot(context), tau_hold)
-    for logger in rig.loggers.values():
-        logger.FindMutableLog(context).Clear()
-    rig.simulator.Initialize()
-    return tau_hold
+def initialize_trial(rig: Rig, mass: float, seed: int = 0) -> np.ndarray:
+    """Starts a recording at ``mass`` (:func:`~drake_tactile.strategies.reset_rig`: the station
+    reset, pads and object at rest with the arm still at the trajectory's start pose, sensors
+    latched and seeded from ``seed``, the PID integral holding the arm against gravity).
+    Returns the hold torque."""
+    return reset_rig(rig, None, check_mass(mass), seed)
 
 
-def record_trial(rig: CollectionRig, mass: float, n_steps: int | None = None, mass_fn=None, seed: int = 0) -> dict:
+def record_trial(rig: Rig, mass: float, n_steps: int | None = None, mass_fn=None, seed: int = 0) -> dict:
     """Runs one PID trial (``n_steps`` steps, default the whole trajectory) and returns the
     sample arrays (:data:`ARRAYS`), first invalid sample dropped."""
     n_steps = rig.jt.n_steps if n_steps is None else int(n_steps)
@@ -211,17 +187,17 @@ def record_trial(rig: CollectionRig, mass: float, n_steps: int | None = None, ma
     masses = run_trial(rig.simulator, rig.station, n_steps, mass_fn)
     context = rig.simulator.get_context()
     logs = {k: lg.FindLog(context) for k, lg in rig.loggers.items()}
-    times = logs["x"].sample_times()
+    times = logs["arm.sample"].sample_times()
     if times.size != n_steps + 1:
         raise RuntimeError(f"expected {n_steps + 1} logged samples, got {times.size}")
-    x = logs["x"].data()[:, 1:].T
+    x = logs["arm.sample"].data()[:, 1:].T
     n = rig.station.n_joints
     dt = rig.station.time_step
     return {
         "q": x[:, :n].copy(),
         "v": x[:, n:2 * n].copy(),
         "vdot": x[:, 2 * n:].copy(),
-        "tau": logs["tau"].data()[:, 1:].T.copy(),
+        "tau": logs["arm.torque_measured"].data()[:, 1:].T.copy(),
         "s": logs["s"].data()[:, 1:].T.copy(),
         "mass": masses.copy(),
         "t": np.arange(n_steps) * dt,
@@ -233,7 +209,7 @@ def trial_seed(key: str, base_seed: int) -> int:
     return int(hashlib.sha256(f"{base_seed} {key}".encode()).hexdigest()[:8], 16)
 
 
-def tracking_errors(rig: CollectionRig, arrays: dict) -> dict:
+def tracking_errors(rig: Rig, arrays: dict) -> dict:
     """PID tracking: joint error q_k - q_d(t_k) [rad] and hand error |p(q_k) - p_d(t_k)| [m]."""
     jt = rig.jt
     n = arrays["q"].shape[0]

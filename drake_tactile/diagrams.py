@@ -10,7 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from drake_tactile.strategies import build_test_rig
+from drake_tactile.strategies import build_rig
 from drake_tactile.trajectories import joint_trajectory
 
 _warned = False
@@ -45,6 +45,6 @@ def export_strategy_diagrams(config, models, out_dir: Path) -> list[Path]:
     jt = joint_trajectory(config.task, config.test_trajectories[0], config.trajectory)
     written = []
     for strategy in config.strategies:
-        rig = build_test_rig(strategy, config, jt, models)
+        rig = build_rig(strategy, config, jt, models)
         written += write_diagram(rig.diagram, Path(out_dir) / f"{config.task}_{strategy}.dot")
     return written

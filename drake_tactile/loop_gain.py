@@ -180,13 +180,13 @@ def analyse_trial(config, models, strategy: str, trajectory: float, trial: int =
     of both. Returns arrays by name (the traces' ``tau`` included)."""
     from drake_tactile.trials import mass_schedule, trial_seed
     from drake_tactile.simulation import run_trial
-    from drake_tactile.strategies import build_test_rig, reset_rig
+    from drake_tactile.strategies import build_rig, reset_rig
     from drake_tactile.trajectories import joint_trajectory
 
     jt = joint_trajectory(config.task, trajectory, config.trajectory)
     n_steps = jt.n_steps if config.test_steps <= 0 else min(jt.n_steps, config.test_steps)
     masses = mass_schedule(config, jt.n_steps)[:n_steps]
-    rig = build_test_rig(strategy, config, jt, models)
+    rig = build_rig(strategy, config, jt, models)
     reset_rig(rig, config, masses[0], trial_seed(config, trial))
     station, scene = rig.station, rig.station.scene
     act, s_port = station.GetInputPort("arm.actuation"), station.GetOutputPort("tactile.s")

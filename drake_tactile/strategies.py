@@ -364,7 +364,7 @@ def add_tactile_physics(builder, station, ctx):
 
 
 @dataclass
-class TestRig:
+class Rig:
     """A built test diagram with the handles a trial needs; one rig serves every trial of
     its (strategy, trajectory): :func:`reset_rig` starts each."""
 
@@ -377,7 +377,7 @@ class TestRig:
     """VectorLogSinks, each sampled at t_k, k = 0 .. n: ``state`` (plant, ground truth), ``tau``
     (the station's ``arm.torque_applied``: at t_{k+1} the torque applied in step k), ``s`` (pads),
     ``mass_estimate`` (rows m_hat, Q) for the estimating strategies, and the station ports
-    asked for by name (:func:`build_test_rig`'s ``log_ports``)."""
+    asked for by name (:func:`build_rig`'s ``log_ports``)."""
     composite: object
     parts: StrategyParts
     x_desired: np.ndarray = field(repr=False, default=None)
@@ -410,8 +410,8 @@ def disturbance_trajectory(config: ExperimentConfig) -> PiecewisePolynomial:
     return PiecewisePolynomial.ZeroOrderHold(breaks, np.hstack(values))
 
 
-def build_test_rig(strategy_name: str, config: ExperimentConfig, jt: JointTrajectory, models: Models,
-                   log_ports=()) -> TestRig:
+def build_rig(strategy_name: str, config: ExperimentConfig, jt: JointTrajectory, models: Models,
+                   log_ports=()) -> Rig:
     """The closed-loop test diagram of ``strategy_name`` on trajectory ``jt`` (module
     docstring); ``config`` is the resolved experiment config. ``log_ports``: further station
     output ports to log every step, each under its port name in ``loggers``."""
@@ -462,10 +462,10 @@ def build_test_rig(strategy_name: str, config: ExperimentConfig, jt: JointTrajec
         logger.set_name("log_" + name.replace(".", "_"))
     diagram = builder.Build()
     diagram.set_name(f"{config.task}_{strategy_name}")
-    return TestRig(strategy_name, diagram, Simulator(diagram), station, jt, loggers, composite, parts, x_desired)
+    return Rig(strategy_name, diagram, Simulator(diagram), station, jt, loggers, composite, parts, x_desired)
 
 
-def reset_rig(rig: TestRig, config: ExperimentConfig, mass: float, seed: int) -> np.ndarray:
+def reset_rig(rig: Rig, config: ExperimentConfig, mass: float, seed: int) -> np.ndarray:
     """Starts a trial on ``rig``: everything to its defaults at t = 0, the station reset
     (object at ``mass`` settled in the hand of the still arm at the trajectory's start,
     sensors latched and seeded from ``seed``), a low-gain PID's integral holding the arm,

@@ -9,7 +9,7 @@ joints) on the scene's plant at every control step, elbow-bent branch, warm-star
 the previous step, to ``ik_tolerance`` (1e-9 m); then a
 ``PiecewisePolynomial.CubicWithContinuousSecondDerivatives`` through the solutions with
 zero end velocities. In a diagram, ``TrajectorySource(traj, output_derivative_order=2)``
-outputs the desired [q, v, a] (9); :func:`add_desired_state_source` also gives [q, v] (6).
+outputs the desired [q, v, a] (9).
 
 A path outside the workspace (reach check, joint limits, elbow singularity or IK failure)
 raises :class:`WorkspaceError` with the reason, before any simulation.
@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Demultiplexer, TrajectorySource
+
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_tactile.config import ExcitationConfig, SceneConfig, TrajectoryConfig, dump_config
@@ -300,15 +300,3 @@ def excited_trajectory(jt: JointTrajectory, excitation: ExcitationConfig, copy: 
     a = np.gradient(v, t, axis=0)
     path = HandPath(task=jt.path.task, name=jt.path.name, t=t, p=p, v=v, a=a, path_rate=jt.path.path_rate)
     return JointTrajectory(path=path, q=q, ik_error=np.zeros_like(jt.ik_error), traj=traj, excitation_copy=int(copy))
-
-
-def add_desired_state_source(builder: DiagramBuilder, traj: PiecewisePolynomial, name: str = "desired"):
-    """Adds ``TrajectorySource(traj, output_derivative_order=2)`` (desired [q, v, a], 9) and a
-    ``Demultiplexer`` splitting it into [q, v] (6, output 0, for the PID) and a (3, output 1).
-
-    Returns (source, demux)."""
-    n = traj.rows()
-    source = builder.AddNamedSystem(name, TrajectorySource(traj, output_derivative_order=2))
-    demux = builder.AddNamedSystem(f"{name}_split", Demultiplexer([2 * n, n]))
-    builder.Connect(source.get_output_port(), demux.get_input_port())
-    return source, demux

@@ -30,7 +30,7 @@ import numpy as np
 from drake_tactile.config import ExperimentConfig, SceneConfig, dump_config
 from drake_tactile.metrics import TAIL, mass_var_floor, mean_sd, push_metrics, trial_metrics
 from drake_tactile.simulation import run_trial
-from drake_tactile.strategies import REGISTRY, Models, TestRig, build_test_rig, reset_rig
+from drake_tactile.strategies import REGISTRY, Models, Rig, build_rig, reset_rig
 from drake_tactile.systems.oracle import OracleFeedforward
 from drake_tactile.trajectories import arm_kinematics, joint_trajectory, trajectory_label
 
@@ -65,15 +65,15 @@ def trial_seed(config: ExperimentConfig, trial: int) -> int:
 
 
 def run_test_trial(config: ExperimentConfig, models: Models, strategy: str, trajectory: float, trial: int,
-                   rig: TestRig | None = None) -> tuple[dict, dict]:
-    """One closed-loop test trial; returns (metrics, traces). ``rig`` (a :func:`build_test_rig`
+                   rig: Rig | None = None) -> tuple[dict, dict]:
+    """One closed-loop test trial; returns (metrics, traces). ``rig`` (a :func:`build_rig`
     of this strategy and trajectory) is reused when given: the station's noise is seeded per
     trial through the context, so one built diagram serves every trial."""
     jt = rig.jt if rig is not None else joint_trajectory(config.task, trajectory, config.trajectory)
     n_steps = jt.n_steps if config.test_steps <= 0 else min(jt.n_steps, config.test_steps)
     masses = mass_schedule(config, jt.n_steps)[:n_steps]
     if rig is None:
-        rig = build_test_rig(strategy, config, jt, models)
+        rig = build_rig(strategy, config, jt, models)
     reset_rig(rig, config, masses[0], trial_seed(config, trial))
     offset = float(np.linalg.norm(rig.scene.object_displacement(rig.station.plant_context(rig.simulator.get_context()))))
     if not offset < config.control.object_loss_m:
@@ -166,7 +166,7 @@ def run_guarded_trial(config, models, strategy, trajectory, trial, rigs: dict, o
     try:
         key = (strategy, trajectory)
         if key not in rigs:
-            rigs[key] = build_test_rig(strategy, config, joint_trajectory(config.task, trajectory, config.trajectory),
+            rigs[key] = build_rig(strategy, config, joint_trajectory(config.task, trajectory, config.trajectory),
                                        models)
         rec, traces = run_test_trial(config, models, strategy, trajectory, trial, rigs[key])
     except TrialFailure as err:

@@ -13,7 +13,7 @@ from drake_tactile.resolve import resolve
 from drake_tactile.inspection import predicted_sensor_slope, push_response
 from drake_tactile.simulation import run_trial
 from drake_tactile.station import INPUTS, OUTPUTS, make_station
-from drake_tactile.strategies import Models, build_test_rig, reset_rig
+from drake_tactile.strategies import Models, build_rig, reset_rig
 from drake_tactile.trajectories import joint_trajectory
 
 NOISE_FREE = SensingConfig(torque_noise_std=0.0, tactile_noise_std=0.0)
@@ -107,7 +107,7 @@ def test_training_and_test_diagrams_measure_alike():
     jt = joint_trajectory("ball", 1.0)
     seed = 11
     coll = build_collection_rig("ball", jt, CollectionConfigs(sensing=cfg.sensing))
-    test = build_test_rig("pid_low_gain", cfg, jt, Models())
+    test = build_rig("pid_low_gain", cfg, jt, Models())
     errors = []
     for rig, start in ((coll, lambda: initialize_trial(coll, 0.03, seed)),
                        (test, lambda: reset_rig(test, cfg, 0.03, seed))):
@@ -157,7 +157,7 @@ def test_model_based_strategies_build_and_log_their_own_signals(task):
     cfg = resolve(ExperimentConfig(task=task, strategies=["inertial", "tactile_physics"], test_steps=5))
     jt = joint_trajectory(task, cfg.test_trajectories[0], cfg.trajectory)
     for name, extra in (("inertial", {"pi_hat"}), ("tactile_physics", set())):
-        rig = build_test_rig(name, cfg, jt, Models())
+        rig = build_rig(name, cfg, jt, Models())
         assert set(rig.parts.logs) == extra
         reset_rig(rig, cfg, 0.02, seed=1)
         run_trial(rig.simulator, rig.station, 5, lambda k, t: 0.02)
