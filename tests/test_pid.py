@@ -15,7 +15,8 @@ def test_integral_starts_at_hold_torque():
     rig = build_collection_rig("ball", joint_trajectory("ball", 1.0), CollectionConfigs())
     tau_hold = initialize_trial(rig, 0.03)
     context = rig.simulator.get_context()
-    pid_out = rig.pid.get_output_port_control().Eval(rig.pid.GetMyContextFromRoot(context))
+    pid = rig.composite.pid
+    pid_out = pid.get_output_port_control().Eval(pid.GetMyContextFromRoot(context))
     assert np.allclose(pid_out, tau_hold, atol=1e-9)
     assert np.allclose(tau_hold, hold_torque(rig.scene, rig.scene.plant.GetMyContextFromRoot(context)))
     assert np.abs(tau_hold).max() > 0.05  # gravity matters at the start pose
