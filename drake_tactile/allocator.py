@@ -34,8 +34,8 @@ CANDIDATES = (
     ("tcmalloc", "libtcmalloc_minimal.so.4"),
     ("jemalloc", "libjemalloc.so.2"),
 )
-"""(name, soname) in order of preference; here the bare plant took 87, 83 and 84 us a step
-on them against glibc's 116 (``step_cost.py --plant-only``, one run each)."""
+"""(name, soname) in order of preference (their costs: README "Speed", ``step_cost.py
+--plant-only``)."""
 _MARK = "DRAKE_TACTILE_ALLOCATOR_PRELOADED"
 _LIB_DIRS = ("/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib64", "/usr/lib",
              "/usr/local/lib", "/lib/x86_64-linux-gnu", "/lib/aarch64-linux-gnu")

@@ -598,7 +598,3 @@ def split_alternate(arrays: dict) -> tuple[dict, dict]:
     return ({k: np.asarray(a)[0::2] for k, a in arrays.items()},
             {k: np.asarray(a)[1::2] for k, a in arrays.items()})
 
-
-def direct_map_masses() -> list[float]:
-    """The 12 unlabelled contexts of the direct map: 0.005, 0.01, ..., 0.06."""
-    return [round(0.005 * i, 3) for i in range(1, 13)]

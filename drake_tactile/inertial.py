@@ -31,9 +31,7 @@ cheapest is the default:
 * ``autodiff``: one ``CalcInverseDynamics`` on the ``AutoDiffXd`` plant whose payload
   inertia carries the derivatives d/d pi.
 
-Measured (``python benchmarks/regressor_cost.py``, Y and tau_arm together, minimum of 7
-rounds on the shared 2-core machine): newton_euler 63 us, inverse_dynamics 166 us,
-autodiff 222 us per call; tau_arm alone (one inverse dynamics) 16 us.
+Their costs per call: ``python benchmarks/regressor_cost.py`` (README "Speed").
 
 Physically consistent parametrisation: log-Cholesky
 ---------------------------------------------------
@@ -351,13 +349,6 @@ class PayloadRegressor:
         vdot = self._set(self._ctx, x)
         self.plant.CalcForceElementsContribution(self._ctx, self._forces)
         return self.plant.CalcInverseDynamics(self._ctx, vdot, self._forces)[self._arm_v] + self._damping * x[3:6]
-
-    def grasp_kinematics(self, x):
-        """(J_G (6 x 3, [angular; translational] of G in world, w.r.t. the arm's v),
-        R_WG (3 x 3), w_G, al_G, a_G - g (each 3, expressed in G)) at x."""
-        x = _check_x(x)
-        self._set(self._ctx, x)
-        return self._kinematics(x)
 
     def _kinematics(self, x):
         plant, G, W = self.plant, self.scene.grasp_frame, self.plant.world_frame()

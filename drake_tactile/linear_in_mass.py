@@ -236,8 +236,3 @@ class LinearInMassModel:
         """y = g(x) + m h(x) at one point x."""
         g, h = self.evaluate(x)
         return g + float(m) * h
-
-    def evaluate_all(self, x, m):
-        """(g, h, Sigma diagonal at m) from a single prediction per regressor."""
-        g, h, c1, c2 = self.components(x)
-        return g, h, self.variance_from_conf(c1, c2, m)

@@ -116,9 +116,6 @@ class Scene:
     def grasp_frame(self):
         return self.plant.GetFrameByName(GRASP_FRAME, self.gripper)
 
-    def arm_positions(self, plant_context: Context) -> np.ndarray:
-        return np.array([j.get_angle(plant_context) for j in self.arm_joints])
-
     def pad_positions(self, plant_context: Context) -> np.ndarray:
         return np.array([j.get_translation(plant_context) for j in self.pad_joints])
 

@@ -14,10 +14,10 @@ strategy applies to which task, what it needs trained, and how figures draw it.
 
 =============  ==================================================================
 pid_low_gain   none: the low-gain PD plus the training integral term (a "low-gain PID")
-fixed_mass     TorqueMap at x_d with the wrong, fixed mass (ControlConfig.fixed_mass)
-dynamics       TorqueMap at x_d with m_hat; m_hat from a KalmanMassEstimator fed the
+fixed_mass     the torque map at x_d with the wrong, fixed mass (ControlConfig.fixed_mass)
+dynamics       the torque map at x_d with m_hat; m_hat from a KalmanMassEstimator fed the
                measured torque and the torque model at the measured sample (eqs. 9-11)
-tactile        TorqueMap at x_d with m_hat; m_hat from a KalmanMassEstimator fed the
+tactile        the torque map at x_d with m_hat; m_hat from a KalmanMassEstimator fed the
                pad readings and the sensor model at the measured sample (eqs. 14, 10-11)
 direct         DirectMap (x_d, s) -> tau, no inference (sec. 5)
 direct_struc.  mu_0(x_d) + T(q_d) s: a learned arm part and the pads' spring forces through
@@ -36,7 +36,7 @@ is paired with the measured sample x_k of that step (``arm.sample``); its estima
 the feed-forward from the next step on.
 
 Speed (benchmarks/step_cost.py): the station, the PD without integral term, and the
-TorqueMap at x_d (g(x_d), h(x_d) computed per step before the run and g + m h formed from
+the torque map at x_d (g(x_d), h(x_d) computed per step before the run and g + m h formed from
 Drake primitives) run without Python per step. Python left in the loop: the Kalman update
 (dynamics, tactile; ``control.estimator=linearized`` moves it to C++), the DirectMap
 (direct), the OracleFeedforward (oracle), the EKF update (inertial) and the pads' force
@@ -185,7 +185,7 @@ def add_pid_low_gain(builder, station, ctx):
 
 
 def _planned_torque_map(builder, ctx):
-    """The TorqueMap at the desired x: x_d is a known function of time, so g(x_d), h(x_d)
+    """The torque map at the desired x: x_d is a known function of time, so g(x_d), h(x_d)
     are computed per step before the run and tau = g + m h formed in Drake primitives."""
     tmap = builder.AddSystem(make_planned_torque_map(ctx.models.torque, ctx.x_desired, ctx.config.scene.time_step))
     tmap.set_name("torque_map")
@@ -202,7 +202,7 @@ def add_fixed_mass(builder, station, ctx):
 
 
 def _add_kalman_pathway(builder, station, ctx, obs_model: LinearInMassModel, observation: OutputPort):
-    """TorqueMap at x_d with the mass estimate of a Kalman filter on ``observation`` whose
+    """the torque map at x_d with the mass estimate of a Kalman filter on ``observation`` whose
     model ``obs_model`` is evaluated at the measured sample (inside the filter's update)."""
     dt = ctx.config.scene.time_step
     control = ctx.config.control

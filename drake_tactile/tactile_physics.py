@@ -163,12 +163,6 @@ class TactilePhysics:
         b, c, R = self.kinematics(x)
         return self.N.T @ self.pad_forces(s, c), b, R
 
-    def mass_least_squares(self, x, s) -> float:
-        """m of one sample by generalised least squares on (2) with F_ext = 0."""
-        F, b, _ = self.net_force(x, s)
-        y, h = self.L_inv @ F, self.L_inv @ b
-        return float(h @ y / (h @ h))
-
     def whitened(self, x, s):
         """(y, h, F_G, b_G, R_WG): y = L^-1 F = m h + noise with unit covariance."""
         F, b, R = self.net_force(x, s)

@@ -17,12 +17,40 @@ import pytest
 from drake_tactile.browser import (
     dump_dom,
     find_chromium,
-    page_images,
     pixels_unlike,
     read_png,
     replay_screenshot,
     screenshot,
 )
+
+_LOAD_PROBE = """<script>
+window.addEventListener("load", function () {
+  for (const img of document.images) img.setAttribute("data-natural-width", String(img.naturalWidth));
+});
+</script>"""
+
+
+def page_images(index_html, *, virtual_time_ms: int = 3000) -> tuple[str, list[tuple[str, int]]]:
+    """Opens a results page and returns (its DOM after load, [(img src, natural width in px)]):
+    a copy of the page with a probe that records each image's ``naturalWidth`` (0 for an
+    image that did not load) is opened from the same folder, so relative links resolve as
+    they do for the page itself; the copy is removed afterwards."""
+    index_html = Path(index_html)
+    probe = index_html.with_name(f".probe_{index_html.name}")
+    text = index_html.read_text()
+    pos = text.rfind("</body>")
+    probe.write_text((text[:pos] + _LOAD_PROBE + text[pos:]) if pos >= 0 else text + _LOAD_PROBE)
+    try:
+        dom = dump_dom(probe, virtual_time_ms=virtual_time_ms)
+    finally:
+        probe.unlink(missing_ok=True)
+    images = []
+    for tag in re.findall(r"<img\b[^>]*>", dom):
+        src = re.search(r'\bsrc="([^"]*)"', tag)
+        width = re.search(r'\bdata-natural-width="(\d+)"', tag)
+        images.append((src.group(1) if src else "", int(width.group(1)) if width else 0))
+    return dom, images
+
 
 pytestmark = pytest.mark.skipif(
     find_chromium() is None,

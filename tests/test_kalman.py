@@ -7,7 +7,7 @@ from pydrake.systems.analysis import Simulator
 
 from drake_tactile.linear_in_mass import LinearInMassModel
 from drake_tactile.systems.kalman import KalmanConfig, KalmanMassEstimator
-from drake_tactile.systems.torque_map import TorqueMap
+from drake_tactile.systems.linear_in_mass_map import LinearInMassMap
 
 
 def fix(system, context, y, g, h, var):
@@ -158,8 +158,8 @@ def test_var_floor_and_m_floor():
     m, Q = step(system, context)
     assert m == 1e-6
     assert Q == pytest.approx(1 / 3, rel=1e-14)
-    system2 = KalmanMassEstimator.from_config(
-        2, KalmanConfig(m0=0.0, Q0=1.0, Omega=0.0), var_floor=1.0)
+    k = KalmanConfig(m0=0.0, Q0=1.0, Omega=0.0)
+    system2 = KalmanMassEstimator(2, time_step=1e-3, m0=k.m0, Q0=k.Q0, Omega=k.Omega, var_floor=1.0)
     context2 = system2.CreateDefaultContext()
     fix(system2, context2, [-3.0, -3.0], [0.0, 0.0], [1.0, 1.0], [0.0, -5.0])
     assert step(system2, context2)[0] == pytest.approx(-2.0, rel=1e-14)
@@ -219,7 +219,7 @@ def test_observation_model_equals_map_wired_into_the_four_port_filter():
     model, _ = _affine_model()
     rng = np.random.default_rng(9)
     builder = DiagramBuilder()
-    tmap = builder.AddSystem(TorqueMap(model))
+    tmap = builder.AddSystem(LinearInMassMap(model, output_name="tau"))
     wired = builder.AddSystem(KalmanMassEstimator(3, m0=0.01, Q0=0.2, Omega=1e-6))
     fused = builder.AddSystem(KalmanMassEstimator(3, m0=0.01, Q0=0.2, Omega=1e-6, observation_model=model))
     for name in ("g", "h", "variance"):

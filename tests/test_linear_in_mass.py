@@ -103,11 +103,12 @@ def test_variance_matches_monte_carlo():
         np.testing.assert_allclose(model.variance(x, m), emp, rtol=0.015)
 
 
-def test_noise_var_per_output_and_evaluate_all():
+def test_noise_var_per_output_and_one_prediction_per_regressor():
     model, r1, r2 = make(noise_var=[1.0, 2.0, 3.0])
     x = RNG.normal(size=9)
     r1.calls = r2.calls = r1.batch_calls = r2.batch_calls = 0
-    g, h, var = model.evaluate_all(x, M1)
+    g, h, c1, c2 = model.components(x)
+    var = model.variance_from_conf(c1, c2, M1)
     # one single-sample prediction per regressor, predict_one preferred
     assert (r1.calls, r2.calls, r1.batch_calls, r2.batch_calls) == (1, 1, 0, 0)
     np.testing.assert_allclose(var, np.square([0.1, 0.2, 0.3]) + [1, 2, 3],

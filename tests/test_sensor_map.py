@@ -1,9 +1,9 @@
-"""SensorMap (eq. 14) alone: s = s0(x) + m phi(x) from two sensor maps."""
+"""The sensor map (eq. 14) as a LinearInMassMap alone: s = s0(x) + m phi(x) from two sensor maps."""
 
 import numpy as np
 
 from drake_tactile.linear_in_mass import LinearInMassModel
-from drake_tactile.systems.sensor_map import SensorMap
+from drake_tactile.systems.linear_in_mass_map import LinearInMassMap
 
 
 class AffineRegressor:
@@ -32,9 +32,9 @@ def test_sensor_map_values():
     model = LinearInMassModel(
         AffineRegressor(S_A + m1 * P_A, S_B + m1 * P_B, c1),
         AffineRegressor(S_A + m2 * P_A, S_B + m2 * P_B, c2), m1, m2)
-    system = SensorMap(model)
-    assert system.s_port.get_name() == "s"
-    assert system.s_port.size() == 5
+    system = LinearInMassMap(model, output_name="s")
+    assert system.y_port.get_name() == "s"
+    assert system.y_port.size() == 5
     assert system.x_port.size() == 9
     context = system.CreateDefaultContext()
     x = rng.normal(size=9)
@@ -45,14 +45,14 @@ def test_sensor_map_values():
                                rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(system.h_port.Eval(context), phi,
                                rtol=1e-9, atol=1e-10)
-    np.testing.assert_allclose(system.s_port.Eval(context), s0 + 0.02 * phi,
+    np.testing.assert_allclose(system.y_port.Eval(context), s0 + 0.02 * phi,
                                rtol=1e-9, atol=1e-12)
     # m = 0.02: lambda = 0.6 -> 0.16 * 4e-6 + 0.36 * 1e-6 = 1.0e-6
     np.testing.assert_allclose(system.variance_port.Eval(context),
                                np.full(5, 1.0e-6), rtol=1e-12)
     # m = 0: s = s0, and Sigma = (1.2)^2 4e-6 + (0.2)^2 1e-6 = 5.8e-6
     system.mass_port.FixValue(context, [0.0])
-    np.testing.assert_allclose(system.s_port.Eval(context), s0,
+    np.testing.assert_allclose(system.y_port.Eval(context), s0,
                                rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(system.variance_port.Eval(context),
                                np.full(5, 5.8e-6), rtol=1e-12)

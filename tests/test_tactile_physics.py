@@ -23,6 +23,13 @@ def physics(request):
     return TactilePhysics(SceneConfig(task=request.param))
 
 
+def mass_least_squares(tp, x, s) -> float:
+    """The mass of one sample by generalised least squares on the force balance F = m b
+    (no external force): m = h^T y / h^T h of the whitened model y = m h + noise."""
+    y, h, *_ = tp.whitened(x, s)
+    return float(h @ y / (h @ h))
+
+
 def _readings(tp, x_plant):
     ctx = tp.plant.CreateDefaultContext()
     tp.plant.SetPositionsAndVelocities(ctx, x_plant)
@@ -61,7 +68,7 @@ def test_settled_scene_gives_the_true_mass(physics, q):
         x_plant = settled_state(tp.scene.config, q, mass)
         s, _ = _readings(tp, x_plant)
         tol = _settle_tolerance(tp, mass, x_plant)
-        assert tp.mass_least_squares(x, s) == pytest.approx(mass, abs=tol)
+        assert mass_least_squares(tp, x, s) == pytest.approx(mass, abs=tol)
         # The bound is not vacuous: below 0.2 % of the heavier masses.
         if mass >= 0.01:
             assert tol < 2e-3 * mass
@@ -85,7 +92,7 @@ def test_pad_mass_bias_matches_its_formula(physics):
     bias = 0.002 * (b @ b) / (b @ np.linalg.solve(tp.N.T @ tp.N, b))
     assert bias > 2.5e-3  # ~ 2 m_p: large against the ball's 0.03
     tol = 2 * _settle_tolerance(tp, 0.03, x_plant)
-    assert plain.mass_least_squares(x, s) - tp.mass_least_squares(x, s) == pytest.approx(bias, abs=tol)
+    assert mass_least_squares(plain, x, s) - mass_least_squares(tp, x, s) == pytest.approx(bias, abs=tol)
 
 
 def test_estimate_does_not_depend_on_the_spring_constant():
@@ -98,7 +105,7 @@ def test_estimate_does_not_depend_on_the_spring_constant():
         tp = TactilePhysics(cfg)
         x_plant = settled_state(cfg, q, 0.03)
         s, _ = _readings(tp, x_plant)
-        assert tp.mass_least_squares(x, s) == pytest.approx(0.03, abs=_settle_tolerance(tp, 0.03, x_plant))
+        assert mass_least_squares(tp, x, s) == pytest.approx(0.03, abs=_settle_tolerance(tp, 0.03, x_plant))
 
 
 def test_grasp_acceleration_equals_finite_differences():

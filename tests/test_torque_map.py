@@ -1,10 +1,10 @@
-"""TorqueMap (eq. 9) alone: recovers g, h from two synthetic linear maps."""
+"""The torque map (eq. 9) as a LinearInMassMap alone: recovers g, h from two synthetic linear maps."""
 
 import numpy as np
 import pytest
 
 from drake_tactile.linear_in_mass import LinearInMassModel
-from drake_tactile.systems.torque_map import TorqueMap
+from drake_tactile.systems.linear_in_mass_map import LinearInMassMap
 
 
 class AffineRegressor:
@@ -34,7 +34,7 @@ def setup():
     r1 = AffineRegressor(G_A + M1 * H_A, G_B + M1 * H_B, C1)
     r2 = AffineRegressor(G_A + M2 * H_A, G_B + M2 * H_B, C2)
     model = LinearInMassModel(r1, r2, M1, M2, noise_var=1e-4)
-    system = TorqueMap(model)
+    system = LinearInMassMap(model, output_name="tau")
     context = system.CreateDefaultContext()
     return system, context, r1, r2
 
@@ -47,7 +47,7 @@ def test_ports(setup):
     names = [system.get_output_port(i).get_name()
              for i in range(system.num_output_ports())]
     assert names == ["tau", "g", "h", "variance"]
-    assert system.tau_port.size() == 3
+    assert system.y_port.size() == 3
     assert system.HasDirectFeedthrough(0, 0)
     assert system.HasDirectFeedthrough(1, 0)       # mass -> tau
     assert not system.HasDirectFeedthrough(1, 1)   # mass -/-> g
@@ -66,7 +66,7 @@ def test_recovers_g_h_and_tau(setup):
                                rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(system.h_port.Eval(context), h_true,
                                rtol=1e-9, atol=1e-10)
-    np.testing.assert_allclose(system.tau_port.Eval(context),
+    np.testing.assert_allclose(system.y_port.Eval(context),
                                g_true + m * h_true, rtol=1e-9, atol=1e-12)
     # Sigma: lambda = (m - m1)/(m2 - m1); c_i = c0_i + |x_0|.
     lam = (m - M1) / (M2 - M1)
@@ -82,7 +82,7 @@ def test_at_training_masses_reproduces_regressors(setup):
     system.x_port.FixValue(context, x)
     for m, reg, c in ((M1, r1, C1), (M2, r2, C2)):
         system.mass_port.FixValue(context, [m])
-        np.testing.assert_allclose(system.tau_port.Eval(context),
+        np.testing.assert_allclose(system.y_port.Eval(context),
                                    reg.A @ x + reg.b, rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(system.variance_port.Eval(context),
                                    (c + abs(x[0])) ** 2 + 1e-4, rtol=1e-12)
@@ -93,25 +93,25 @@ def test_one_prediction_per_x(setup):
     r1.calls = r2.calls = 0
     system.x_port.FixValue(context, np.ones(9))
     system.mass_port.FixValue(context, [0.01])
-    for port in (system.tau_port, system.g_port, system.h_port,
+    for port in (system.y_port, system.g_port, system.h_port,
                  system.variance_port):
         port.Eval(context)
     assert (r1.calls, r2.calls) == (1, 1)
     # A new mass re-uses the cached regression.
     system.mass_port.FixValue(context, [0.02])
-    system.tau_port.Eval(context)
+    system.y_port.Eval(context)
     system.variance_port.Eval(context)
     assert (r1.calls, r2.calls) == (1, 1)
     # A new x triggers exactly one more prediction each.
     system.x_port.FixValue(context, 2 * np.ones(9))
-    system.tau_port.Eval(context)
+    system.y_port.Eval(context)
     system.g_port.Eval(context)
     assert (r1.calls, r2.calls) == (2, 2)
 
 
 def test_planned_map_is_bit_for_bit_the_map_along_a_path(setup):
     # make_planned_torque_map plays back g(x_k), h(x_k) and forms g + m h in Drake; it must
-    # equal the TorqueMap fed x_k at t_k (and one ulp either side of t_k), for any mass.
+    # equal the LinearInMassMap fed x_k at t_k (and one ulp either side of t_k), for any mass.
     from drake_tactile.systems.torque_map import make_planned_torque_map
     system, context, _, _ = setup
     dt = 1e-3
@@ -124,7 +124,7 @@ def test_planned_map_is_bit_for_bit_the_map_along_a_path(setup):
         m = RNG.uniform(0.0, 0.04)
         system.x_port.FixValue(context, x)
         system.mass_port.FixValue(context, [m])
-        expected = system.tau_port.Eval(context).copy()
+        expected = system.y_port.Eval(context).copy()
         mass_in.FixValue(pctx, [m])
         for t in (k * dt, np.nextafter(k * dt, -1.0), np.nextafter(k * dt, 1.0)):
             pctx.SetTime(t)

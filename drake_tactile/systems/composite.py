@@ -10,12 +10,12 @@ against gravity with ``drake_tactile.pid.set_pid_integral``). Without (``ki=None
 -> ``Adder`` with the feed-forward. That is bit-for-bit the output of a
 ``PidController`` with ki = 0 (checked in tests/test_composite.py) but has no
 continuous state, so the simulator does no integration between the discrete
-plant steps (the RK3 integrator's 3 derivative evaluations a step, measured
-~10 us/step). Ports of the returned handles (n joints):
+plant steps (the RK3 integrator's 3 derivative evaluations a step). Ports of the
+returned handles (n joints):
 
     estimated_state  (2n, or state_projection's columns)  [q, v] measured
     desired_state    (2n)  [q_d, v_d]
-    feedforward      (n)   tau_ff [N m] (e.g. TorqueMap.tau)
+    feedforward      (n)   tau_ff [N m] (e.g. the torque map's tau)
     output           (n)   tau [N m]
 
 Note: ``PidController`` always carries an n-dimensional continuous integral

@@ -20,10 +20,8 @@ it last looked (the control loop's queries move ~0.005 a step in normalised unit
 set is rebuilt when the query leaves that ball). The set is a memo kept on the system,
 like the last prediction: it never changes a value, only which RFs are tested (the
 bound is exact, see ``lwpr._kernels._candidate_q_near``), so any context gets the same
-numbers. ``near_radius`` = 0 scans every RF each call (``predict_one_packed_into``).
-Measured along a ball test trial's 5000 queries (3 outputs, ~4,300 RFs each, hot): 68 us a
-prediction scanning all RFs, 24 / 22 / 25 / 35 us with radius 0.02 / 0.05 / 0.1 / 0.2 (the
-default 0.05 the fastest; the predictions identical at every radius).
+numbers. ``near_radius`` = 0 scans every RF each call (``predict_one_packed_into``); the
+default radius's cost against the full scan is measured in the README's "Speed".
 """
 
 import numpy as np

@@ -12,13 +12,13 @@ Ports (n = n_obs):
                                   pathway) or the measured sensor values
                                   (tactile pathway), for the sample at the
                                   measured x
-              g, h           (n)  from a TorqueMap / SensorMap at the measured x
+              g, h           (n)  from a torque or sensor map at the measured x
               variance       (n)  Sigma diagonal (same map's ``variance``)
     outputs:  mass           (1)  m_t, from state
               mass_variance  (1)  Q_t, from state
 
-With ``observation_model`` (a ``LinearInMassModel``, the one a TorqueMap /
-SensorMap wraps) the filter evaluates that model itself: the inputs are then
+With ``observation_model`` (a ``LinearInMassModel``, the one a torque or
+sensor map holds) the filter evaluates that model itself: the inputs are then
 ``observation`` and ``x`` (model.n_in, the measured state and acceleration)
 instead of g, h, variance, and the update uses
 
@@ -182,12 +182,6 @@ class KalmanMassEstimator(LeafSystem):
         self.mass_port = self.DeclareStateOutputPort("mass", self._m_index)
         self.mass_variance_port = self.DeclareStateOutputPort(
             "mass_variance", self._Q_index)
-
-    @classmethod
-    def from_config(cls, n_obs, config: KalmanConfig, time_step=1e-3,
-                    **kwargs):
-        return cls(n_obs, time_step=time_step, m0=config.m0, Q0=config.Q0,
-                   Omega=config.Omega, **kwargs)
 
     def set_initial(self, context, m0, Q0):
         """Overwrite [m, Q] in a context (e.g. a new trial's prior)."""
