@@ -63,9 +63,10 @@ from drake_tactile.pid import set_pid_integral
 from drake_tactile.station import Station, make_station
 from drake_tactile.systems.composite import add_composite_controller
 from drake_tactile.systems.direct_map import DirectMap
-from drake_tactile.systems.inertial_estimator import DEFAULT_THETA_STD, InertialParameterEstimator, make_planned_inertial_feedforward
-from drake_tactile.systems.kalman import KalmanMassEstimator
-from drake_tactile.systems.linearized_kalman import make_linearized_kalman, set_initial_linearized
+from drake_tactile.systems.inertial_estimator import (DEFAULT_THETA_STD, InertialParameterEstimator, InertialPrior,
+                                                     make_planned_inertial_feedforward)
+from drake_tactile.systems.kalman import KalmanMassEstimator, MassPrior
+from drake_tactile.systems.linearized_kalman import make_linearized_kalman
 from drake_tactile.systems.oracle import OracleFeedforward
 from drake_tactile.systems.structured_direct_map import make_planned_structured_direct, reset_rate_filter
 from drake_tactile.systems.tactile_mass import TactilePhysicsMassEstimator
@@ -224,11 +225,7 @@ def _add_kalman_pathway(builder, station, ctx, obs_model: LinearInMassModel, obs
     builder.Connect(kalman.GetOutputPort("mass_variance"), estimate.get_input_port(1))
 
     def reset(root_context, config):
-        kalman_context = kalman.GetMyMutableContextFromRoot(root_context)
-        if isinstance(kalman, KalmanMassEstimator):
-            kalman.set_initial(kalman_context, config.control.kalman.m0, config.control.kalman.Q0)
-        else:
-            set_initial_linearized(kalman, kalman_context, config.control.kalman.m0, config.control.kalman.Q0)
+        kalman.set_initial(kalman.GetMyMutableContextFromRoot(root_context), MassPrior.of(config.control.kalman))
 
     return StrategyParts(tmap.GetOutputPort("tau"), estimate.get_output_port(0), reset)
 
@@ -328,7 +325,8 @@ def add_inertial(builder, station, ctx):
     def reset(root_context, config):
         # The prior: a solid ball of the Kalman prior's mass at the grasp centre.
         pi0 = sphere_pi(config.control.kalman.m0)
-        est.set_initial(est.GetMyMutableContextFromRoot(root_context), theta_from_pi(pi0), DEFAULT_THETA_STD**2, pi0)
+        est.set_initial(est.GetMyMutableContextFromRoot(root_context),
+                        InertialPrior(theta_from_pi(pi0), DEFAULT_THETA_STD**2, pi0))
 
     return StrategyParts(ff.GetOutputPort("tau"), _mass_estimate(builder, est.mass_port, est.mass_variance_port),
                          reset, logs={"pi_hat": est.pi_port})
@@ -353,8 +351,7 @@ def add_tactile_physics(builder, station, ctx):
     builder.Connect(est.mass_port, ff.GetInputPort("mass"))
 
     def reset(root_context, config):
-        est.set_initial(est.GetMyMutableContextFromRoot(root_context), config.control.kalman.m0,
-                        config.control.kalman.Q0)
+        est.set_initial(est.GetMyMutableContextFromRoot(root_context), MassPrior.of(config.control.kalman))
 
     return StrategyParts(ff.GetOutputPort("tau"), _mass_estimate(builder, est.mass_port, est.mass_variance_port),
                          reset)

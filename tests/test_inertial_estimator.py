@@ -17,6 +17,7 @@ from drake_tactile.systems.inertial_estimator import (
     DEFAULT_OMEGA,
     InertialFeedforward,
     InertialParameterEstimator,
+    InertialPrior,
     default_prior,
     ekf_update,
 )
@@ -274,8 +275,8 @@ def test_prior_pi_is_reported_exactly(reg):
     ctx = est.CreateDefaultContext()
     assert est.mass_port.Eval(ctx)[0] == 0.0175
     pi0 = sphere_pi(0.02)
-    est.set_initial(ctx, theta_from_pi(pi0), default_prior()[1], pi0)
+    est.set_initial(ctx, InertialPrior(theta_from_pi(pi0), default_prior()[1], pi0))
     assert est.mass_port.Eval(ctx)[0] == 0.02
     np.testing.assert_array_equal(est.pi_port.Eval(ctx), pi0)
     with pytest.raises(ValueError, match="is not pi"):
-        est.set_initial(ctx, theta_from_pi(pi0), default_prior()[1], sphere_pi(0.03))
+        est.set_initial(ctx, InertialPrior(theta_from_pi(pi0), default_prior()[1], sphere_pi(0.03)))

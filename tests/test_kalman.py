@@ -6,7 +6,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from drake_tactile.linear_in_mass import LinearInMassModel
-from drake_tactile.systems.kalman import KalmanConfig, KalmanMassEstimator
+from drake_tactile.systems.kalman import KalmanConfig, KalmanMassEstimator, MassPrior
 from drake_tactile.systems.linear_in_mass_map import LinearInMassMap
 
 
@@ -163,7 +163,7 @@ def test_var_floor_and_m_floor():
     context2 = system2.CreateDefaultContext()
     fix(system2, context2, [-3.0, -3.0], [0.0, 0.0], [1.0, 1.0], [0.0, -5.0])
     assert step(system2, context2)[0] == pytest.approx(-2.0, rel=1e-14)
-    system2.set_initial(context2, 0.5, 0.25)
+    system2.set_initial(context2, MassPrior(0.5, 0.25))
     assert system2.mass_port.Eval(context2)[0] == 0.5
     assert system2.mass_variance_port.Eval(context2)[0] == 0.25
 

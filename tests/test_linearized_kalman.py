@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from drake_tactile.linear_in_mass import LinearInMassModel
-from drake_tactile.systems.kalman import kalman_mass_update
-from drake_tactile.systems.linearized_kalman import make_linearized_kalman, set_initial_linearized
+from drake_tactile.systems.kalman import MassPrior, kalman_mass_update
+from drake_tactile.systems.linearized_kalman import make_linearized_kalman
 
 
 class Quadratic:
@@ -48,7 +48,7 @@ def _model(curvature, n_out=3, seed=0):
 def _update(model, X, t, x_meas, y, m0=0.0175, Q0=1e-2, Omega=1e-9):
     d = make_linearized_kalman(model, X, 1e-3, Omega)
     ctx = d.CreateDefaultContext()
-    set_initial_linearized(d, ctx, m0, Q0)
+    d.set_initial(ctx, MassPrior(m0, Q0))
     d.GetInputPort("observation").FixValue(ctx, y)
     d.GetInputPort("x").FixValue(ctx, x_meas)
     ctx.SetTime(t)
@@ -101,7 +101,7 @@ def test_t0_is_a_no_op_and_bad_prior():
     assert (m, Q) == (0.02, 0.5)
     d = make_linearized_kalman(model, X, 1e-3, 1e-9)
     with pytest.raises(ValueError, match="Q0 > 0"):
-        set_initial_linearized(d, d.CreateDefaultContext(), 0.0, 0.0)
+        MassPrior(0.0, 0.0)  # a prior is checked when made, before any estimator takes it
     with pytest.raises(ValueError, match="x_plan"):
         make_linearized_kalman(model, np.zeros((3, 4)), 1e-3, 1e-9)
 

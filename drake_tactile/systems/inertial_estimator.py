@@ -60,6 +60,8 @@ from __future__ import annotations
 
 import math
 
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import TrajectoryAffineSystem
@@ -119,6 +121,18 @@ def _as_cov(value, n, name):
     if np.linalg.eigvalsh(0.5 * (value + value.T))[0] < 0:
         raise ValueError(f"{name} must be positive semi-definite")
     return 0.5 * (value + value.T)
+
+
+@dataclass(frozen=True)
+class InertialPrior:
+    """The prior of :class:`InertialParameterEstimator`: theta0 (10, log-Cholesky), its
+    covariance P0 (a variance, a diagonal or a 10 x 10 matrix), and optionally pi0, the
+    prior's pi exactly as given (reported until the first update; it must agree with
+    pi(theta0) to 1e-9 relative)."""
+
+    theta0: object
+    P0: object
+    pi0: object = None
 
 
 class InertialParameterEstimator(LeafSystem):
@@ -197,11 +211,11 @@ class InertialParameterEstimator(LeafSystem):
         self.covariance_port = self.DeclareStateOutputPort("covariance", self._P_index)
         self.mass_variance_port = self.DeclareStateOutputPort("mass_variance", self._mass_var_index)
 
-    def set_initial(self, context, theta0, P0, pi0=None) -> None:
-        """Overwrite the filter's state in ``context`` (this system's context). ``pi0``
-        (optional): the prior's pi exactly as given, reported on ``pi`` and ``mass`` until
-        the first update (pi(theta0) equals it to rounding only: m = e^(2 alpha)); it must
-        agree with pi(theta0) to 1e-9 relative."""
+    def set_initial(self, context, prior: InertialPrior) -> None:
+        """Overwrite the filter's state in ``context`` (this system's context) with
+        ``prior``; its pi0 (pi(theta0) where not given) is reported on ``pi`` and ``mass``
+        until the first update (pi(theta0) equals a given pi0 to rounding only: m = e^(2 alpha))."""
+        theta0, P0, pi0 = prior.theta0, prior.P0, prior.pi0
         theta0 = np.asarray(theta0, dtype=float)
         if theta0.shape != (10,) or not np.all(np.isfinite(theta0)):
             raise ValueError(f"theta0 must be 10 finite numbers, got {theta0!r}")

@@ -53,6 +53,8 @@ estimate from below after each update (Q is unaffected).
 """
 
 import math
+from dataclasses import dataclass
+
 import numpy as np
 from numba import njit
 
@@ -107,6 +109,23 @@ def lwpr_kalman_update(p1, p2, x, y, m, Q, Omega, m1, m2, noise_var, out, xn, tm
         if not (math.isfinite(y[j]) and math.isfinite(out[0, j]) and math.isfinite(out[1, j])):
             return 3, 0.0, 0.0
     return 0, m_next, Q_next
+
+
+@dataclass(frozen=True)
+class MassPrior:
+    """The prior of a mass estimator: mean m0 and variance Q0 (> 0). Every mass estimator's
+    ``set_initial(context, prior)`` takes one (``MassPrior.of(config.control.kalman)``)."""
+
+    m0: float
+    Q0: float
+
+    def __post_init__(self):
+        if not (np.isfinite(self.m0) and np.isfinite(self.Q0) and self.Q0 > 0):
+            raise ValueError(f"a mass prior needs a finite m0 and Q0 > 0, got {self.m0}, {self.Q0}")
+
+    @classmethod
+    def of(cls, config: KalmanConfig) -> "MassPrior":
+        return cls(float(config.m0), float(config.Q0))
 
 
 class KalmanMassEstimator(LeafSystem):
@@ -183,12 +202,10 @@ class KalmanMassEstimator(LeafSystem):
         self.mass_variance_port = self.DeclareStateOutputPort(
             "mass_variance", self._Q_index)
 
-    def set_initial(self, context, m0, Q0):
-        """Overwrite [m, Q] in a context (e.g. a new trial's prior)."""
-        if not Q0 > 0:
-            raise ValueError(f"Q0 must be > 0, got {Q0}")
-        context.get_mutable_discrete_state(self._m_index).SetAtIndex(0, float(m0))
-        context.get_mutable_discrete_state(self._Q_index).SetAtIndex(0, float(Q0))
+    def set_initial(self, context, prior: MassPrior):
+        """Overwrite [m, Q] in a context (this system's) with ``prior`` (a new trial's)."""
+        context.get_mutable_discrete_state(self._m_index).SetAtIndex(0, float(prior.m0))
+        context.get_mutable_discrete_state(self._Q_index).SetAtIndex(0, float(prior.Q0))
 
     def _update(self, context, discrete_state):
         if self._skip_first and context.get_time() < 0.5 * self.time_step:

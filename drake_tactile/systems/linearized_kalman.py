@@ -29,9 +29,11 @@ import hashlib
 
 import numpy as np
 from pydrake.symbolic import MakeVectorVariable, Variable
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, Multiplexer, SymbolicVectorSystem, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
+
+from drake_tactile.systems.kalman import MassPrior
 
 
 _PLAN_CACHE: dict = {}
@@ -103,10 +105,21 @@ def _update_expressions(n_in, n_out, m1, m2, noise_var, Omega):
     return [m, Q], u, [m_next, Q_next], n_coef
 
 
-def make_linearized_kalman(model, x_plan, time_step, Omega):
+class LinearizedKalman(Diagram):
+    """The linearised filter's diagram (:func:`make_linearized_kalman`), with the mass
+    estimators' ``set_initial(context, prior)``."""
+
+    def set_initial(self, context, prior: MassPrior) -> None:
+        """Sets [m, Q] in ``context`` (this diagram's own) to ``prior``. Required before a
+        run: a SymbolicVectorSystem's default state is 0."""
+        kf = self.GetSubsystemByName("update")
+        self.GetMutableSubsystemContext(kf, context).SetDiscreteState(np.array([prior.m0, prior.Q0]))
+
+
+def make_linearized_kalman(model, x_plan, time_step, Omega) -> LinearizedKalman:
     """The linearised filter (module docstring) as a Diagram; ``x_plan[k]`` is the desired
     sample of step k (k = 0 .. n - 1; after the last row the last coefficients hold). Set
-    the prior with :func:`set_initial_linearized`."""
+    the prior with its ``set_initial``."""
     if not (np.isfinite(Omega) and Omega >= 0):
         raise ValueError(f"Omega must be finite and >= 0, got {Omega}")
     dt = float(time_step)
@@ -134,15 +147,7 @@ def make_linearized_kalman(model, x_plan, time_step, Omega):
     builder.ExportInput(mux.get_input_port(1), "x")
     builder.ExportOutput(split.get_output_port(0), "mass")
     builder.ExportOutput(split.get_output_port(1), "mass_variance")
-    diagram = builder.Build()
+    diagram = LinearizedKalman()
+    builder.BuildInto(diagram)
     diagram.set_name("kalman_linearized")
     return diagram
-
-
-def set_initial_linearized(diagram, context, m0, Q0):
-    """Sets [m, Q] of a :func:`make_linearized_kalman` diagram in ``context`` (the diagram's
-    own context). Required before a run: a SymbolicVectorSystem's default state is 0."""
-    if not (np.isfinite(m0) and Q0 > 0):
-        raise ValueError(f"need finite m0 and Q0 > 0, got {m0}, {Q0}")
-    kf = diagram.GetSubsystemByName("update")
-    diagram.GetMutableSubsystemContext(kf, context).SetDiscreteState(np.array([float(m0), float(Q0)]))

@@ -19,12 +19,23 @@ Ports: inputs ``x_desired`` (9: q_d, v_d, a_d of the 3 arm joints), ``plant_stat
 plant's full state [q; v]), ``mass`` (1, the true object mass); output ``tau`` (3).
 """
 
+from dataclasses import dataclass
+
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import MultibodyForces
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem, ValueProducer
 
 from drake_tactile.config import SceneConfig
 from drake_tactile.scene import build_scene, set_object_mass
+
+
+@dataclass
+class _Scratch:
+    """A plant context to compute in, and the object mass last set in it."""
+
+    plant_context: object
+    mass: float | None = None
 
 
 class OracleFeedforward(LeafSystem):
@@ -48,7 +59,14 @@ class OracleFeedforward(LeafSystem):
         self._x_port = self.DeclareVectorInputPort("x_desired", 9)
         self._state_port = self.DeclareVectorInputPort("plant_state", nq + nv)
         self._mass_port = self.DeclareVectorInputPort("mass", 1)
-        self._last_mass = None
+        # Each context of this system has its own scratch plant context (a cache entry with
+        # no prerequisites: allocated with the context, cloned with it, never recomputed),
+        # as Drake's own inverse-dynamics system keeps its plant context.
+        self._scratch = self.DeclareCacheEntry(
+            "scratch plant context and the mass set in it",
+            ValueProducer(allocate=lambda: AbstractValue.Make(_Scratch(self._plant.CreateDefaultContext())),
+                          calc=lambda context, value: None),
+            {self.nothing_ticket()})
         self._tau_port = self.DeclareVectorOutputPort(
             "tau",
             BasicVector(3),
@@ -57,19 +75,26 @@ class OracleFeedforward(LeafSystem):
         )
 
     def _calc_tau(self, context, output):
-        output.SetFromVector(
-            self.torque(self._x_port.Eval(context), self._state_port.Eval(context), float(self._mass_port.Eval(context)[0]))
-        )
+        scratch = self._scratch.get_mutable_cache_entry_value(context).GetMutableValueOrThrow()
+        output.SetFromVector(self._torque(scratch, self._x_port.Eval(context), self._state_port.Eval(context),
+                                          float(self._mass_port.Eval(context)[0])))
 
     def torque(self, x_desired, plant_state, mass: float) -> np.ndarray:
-        """The oracle torque (module docstring) without going through ports."""
-        plant, ctx = self._plant, self._ctx
+        """The oracle torque (module docstring) without going through ports (on this
+        object's own scratch plant context)."""
+        scratch = getattr(self, "_own", None)
+        if scratch is None:
+            scratch = self._own = _Scratch(self._ctx)
+        return self._torque(scratch, x_desired, plant_state, mass)
+
+    def _torque(self, scratch, x_desired, plant_state, mass: float) -> np.ndarray:
+        plant, ctx = self._plant, scratch.plant_context
         xd = np.asarray(x_desired, dtype=float)
         x = self._x
         x[:] = plant_state
-        if mass != self._last_mass:
+        if mass != scratch.mass:
             set_object_mass(self._scene, ctx, mass)
-            self._last_mass = mass
+            scratch.mass = mass
         x[self._arm_q] = xd[0:3]
         x[self._arm_v_in_state] = xd[3:6]
         plant.SetPositionsAndVelocities(ctx, x)
@@ -93,7 +118,10 @@ class OracleFeedforward(LeafSystem):
         arm's desired (q, v) and vdot are written into all rows with array operations, so
         each step only sets the mass, the state and runs the two Drake calls (e.g. the
         post-hoc oracle torque of a whole trial)."""
-        plant, ctx, forces = self._plant, self._ctx, self._forces
+        scratch = getattr(self, "_own", None)
+        if scratch is None:
+            scratch = self._own = _Scratch(self._ctx)
+        plant, ctx, forces = self._plant, scratch.plant_context, self._forces
         xd = np.asarray(x_desired, dtype=float)
         X = np.array(plant_states, dtype=float)
         masses = np.asarray(masses, dtype=float)
@@ -111,11 +139,11 @@ class OracleFeedforward(LeafSystem):
         bodies, floor = self._scene.object_bodies, self._scene.config.mass_floor
         for k in range(n):
             mass = float(masses[k])
-            if mass != self._last_mass:
+            if mass != scratch.mass:
                 per_body = max(mass, floor) / len(bodies)
                 for body in bodies:
                     body.SetMass(ctx, per_body)
-                self._last_mass = mass
+                scratch.mass = mass
             plant.SetPositionsAndVelocities(ctx, X[k])
             plant.CalcForceElementsContribution(ctx, forces)
             tau = plant.CalcInverseDynamics(ctx, VD[k], forces)

@@ -40,7 +40,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from drake_tactile.config import KalmanConfig
-from drake_tactile.systems.kalman import kalman_mass_update
+from drake_tactile.systems.kalman import MassPrior, kalman_mass_update
 from drake_tactile.tactile_physics import TactilePhysics, mass_force_update
 
 
@@ -95,10 +95,9 @@ class TactilePhysicsMassEstimator(LeafSystem):
         self.mass_variance_port = self.DeclareStateOutputPort("mass_variance", self._Q_index)
         self.external_force_port = self.DeclareStateOutputPort("external_force", self._F_index)
 
-    def set_initial(self, context, m0: float, Q0: float) -> None:
+    def set_initial(self, context, prior: MassPrior) -> None:
         """Overwrite the prior in ``context`` (this system's); F_ext back to 0."""
-        if not Q0 > 0:
-            raise ValueError(f"Q0 must be > 0, got {Q0}")
+        m0, Q0 = prior.m0, prior.Q0
         context.get_mutable_discrete_state(self._m_index).SetAtIndex(0, float(m0))
         context.get_mutable_discrete_state(self._Q_index).SetAtIndex(0, float(Q0))
         context.get_mutable_discrete_state(self._F_index).SetFromVector(np.zeros(3))
