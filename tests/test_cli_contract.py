@@ -304,10 +304,10 @@ def test_the_defaults_a_run_uses_are_listed(capsys):
 
 def _leaf_keys(obj, prefix=""):
     """(dotted key, declared type) of every settable field of the config schema."""
-    from drake_tactile.config import _field_names, field_type
+    from drake_tactile.config import field_names, field_type
 
     out = []
-    for name in sorted(_field_names(obj)):
+    for name in sorted(field_names(obj)):
         t, value = field_type(obj, name), getattr(obj, name)
         if dataclasses.is_dataclass(value) or isinstance(value, MultibodyPlantConfig):
             out += _leaf_keys(value, f"{prefix}{name}.")

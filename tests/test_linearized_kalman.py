@@ -99,7 +99,7 @@ def test_t0_is_a_no_op_and_bad_prior():
     X = np.zeros((3, 9))
     m, Q = _update(model, X, 0.0, X[0], np.ones(3), m0=0.02, Q0=0.5)
     assert (m, Q) == (0.02, 0.5)
-    d = make_linearized_kalman(model, X, 1e-3, 1e-9)
+    make_linearized_kalman(model, X, 1e-3, 1e-9)  # an all-zero plan is accepted
     with pytest.raises(ValueError, match="Q0 > 0"):
         MassPrior(0.0, 0.0)  # a prior is checked when made, before any estimator takes it
     with pytest.raises(ValueError, match="x_plan"):

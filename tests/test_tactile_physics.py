@@ -6,10 +6,9 @@ import dataclasses
 
 import numpy as np
 import pytest
-from pydrake.systems.framework import DiagramBuilder
 
 from drake_tactile.config import SceneConfig
-from drake_tactile.scene import _combined_contact_stiffness, build_scene, settled_state
+from drake_tactile.scene import _combined_contact_stiffness, settled_state
 from drake_tactile.systems.tactile_mass import TactilePhysicsMassEstimator
 from drake_tactile.tactile_physics import TactilePhysics, external_force_identifiable, mass_force_update
 from drake_tactile.trajectories import joint_trajectory
