@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Per-call cost of the payload regressor's implementations and of the model-based filters'
-per-step arithmetic (drake_tactile.inertial, systems/inertial_estimator.py,
+per-step arithmetic (drake_tactile.payload_regressor, systems/inertial_estimator.py,
 drake_tactile.tactile_physics).
 
     python benchmarks/regressor_cost.py [--calls 300] [--repeats 7]
@@ -23,7 +23,8 @@ import time
 import numpy as np
 
 from drake_tactile.config import SceneConfig
-from drake_tactile.inertial import METHODS, PayloadRegressor, sphere_pi
+from drake_tactile.inertial import sphere_pi
+from drake_tactile.payload_regressor import METHODS, PayloadRegressor
 from drake_tactile.systems.inertial_estimator import default_prior, ekf_update, DEFAULT_OMEGA
 from drake_tactile.tactile_physics import TactilePhysics
 from drake_tactile.trajectories import joint_trajectory

@@ -43,7 +43,7 @@ from drake_tactile.resolve import resolve
 from drake_tactile.trials import mass_schedule
 from drake_tactile.simulation import run_trial
 from drake_tactile.station import make_station
-from drake_tactile.strategies import build_rig, reset_rig
+from drake_tactile.rig import build_rig, reset_rig
 from drake_tactile.systems.kalman import kalman_mass_update, lwpr_kalman_update
 from drake_tactile.trajectories import joint_trajectory
 from step_cost import bare_plant  # benchmarks/ is the script directory

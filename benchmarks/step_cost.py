@@ -37,7 +37,7 @@ from drake_tactile.pid import hold_torque
 from drake_tactile.scene import build_scene, set_object_mass, settled_state
 from drake_tactile.simulation import run_trial
 from drake_tactile.station import make_station
-from drake_tactile.strategies import build_rig, reset_rig
+from drake_tactile.rig import build_rig, reset_rig
 from drake_tactile.trajectories import joint_trajectory
 
 

@@ -3,6 +3,7 @@ Drake's Jacobian and bias acceleration, the payload regressor, pi(theta) with it
 and one (iterated) EKF update (inertial), the pads' accelerations (tactile_physics).
 
 Each writes into arrays the caller owns; :mod:`drake_tactile.inertial`,
+:mod:`drake_tactile.payload_regressor`,
 :mod:`drake_tactile.systems.inertial_estimator` and :mod:`drake_tactile.tactile_physics`
 document the maths and are the API. The
 kernels are plain loops over 3-, 4- and 10-vectors (no BLAS or LAPACK call: those cost more

@@ -2,7 +2,7 @@
 
 The direct map (sec. 5; ``learning.direct``) is trained on PID data, but in closed loop it
 drives the arm to states the PID never visited. Round r = 1 .. R here runs the ``direct``
-strategy's own test rig (:func:`~drake_tactile.strategies.build_rig`) with the map of
+strategy's own test rig (:func:`~drake_tactile.rig.build_rig`) with the map of
 round r - 1 on the **training** trajectories only, under the experiment's mass schedule
 (``config.schedule``: the states the learned controller visits at test, mass changing
 during the motion), ``learning.direct_dagger_trials`` trials per trajectory, each seeded
@@ -50,20 +50,14 @@ import numpy as np
 from drake_tactile.artifacts import git_commit
 from drake_tactile.cache import DATA_DIR, MODEL_DIR
 from drake_tactile.config import ExcitationConfig, ExperimentConfig, config_hash, dump_config
-from drake_tactile.data import (
-    FORMAT_VERSION,
-    Dataset,
-    drake_version,
-    load_trial,
-    save_trial,
-    split_alternate,
-    trial_file_problem,
-    trial_seed,
-)
+from drake_tactile.data import trial_seed
+from drake_tactile.datafile import FORMAT_VERSION, drake_version, load_trial, save_trial, trial_file_problem
+from drake_tactile.dataset import Dataset, split_alternate
 from drake_tactile.learning import TrainedMap, fit_map, input_ranges, model_key, nmse, train_direct
 from drake_tactile.metrics import TAIL
 from drake_tactile.simulation import run_trial
-from drake_tactile.strategies import Models, build_rig, reset_rig
+from drake_tactile.rig import build_rig, reset_rig
+from drake_tactile.strategies import Models
 from drake_tactile.trajectories import arm_kinematics, joint_trajectory
 from drake_tactile.trials import TrialFailure, mass_schedule
 

@@ -10,7 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from drake_tactile.strategies import build_rig
+from drake_tactile.rig import build_rig
 from drake_tactile.trajectories import joint_trajectory
 
 _warned = False

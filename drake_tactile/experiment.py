@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from drake_tactile.artifacts import ResultsFolder, versions
-from drake_tactile.claims import write_claims
+from drake_tactile.claims_report import write_claims
 from drake_tactile.cli import worker_pool
 from drake_tactile.config import ExperimentConfig, config_hash, dump_config
 from drake_tactile.models import prepare_models

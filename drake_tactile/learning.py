@@ -32,7 +32,7 @@ import numpy as np
 
 from drake_tactile.cache import MODEL_DIR, Entry, EntryProblem, entry_problem
 from drake_tactile.config import LwprParams, dump_config
-from drake_tactile.data import Dataset, split_alternate
+from drake_tactile.dataset import Dataset, split_alternate
 from drake_tactile.linear_in_mass import LinearInMassModel
 from drake_tactile.lwpr import LWPR
 from drake_tactile.lwpr._fileformat import FORMAT as LWPR_FORMAT
@@ -311,30 +311,30 @@ def train_direct(dataset: Dataset, params: LwprParams, model_dir: Path = MODEL_D
     X_train, Y_train, X_test, Y_test, plain = _direct_xy(dataset)
     key = _direct_key(dataset, params)
     helper_columns = [int(c) for c in helper_columns]
-    fit = None
-    if helper_columns:
-        def fit(model, X, Y, on_epoch):
-            mine = [c for c in range(Y.shape[1]) if c not in helper_columns]
-            here = model.output_model(mine).fit(X, Y[:, mine], on_epoch=on_epoch)
-            path = direct_part_path(dataset, params, helper_columns, model_dir)
-            other = None
-            if (wait_helper is None or wait_helper()) and path.is_file():
-                try:
-                    other = LWPR.load(path)
-                except ValueError as err:
-                    print(f"  direct: the helper's part {path} is unusable ({err}); fitting it here", file=sys.stderr,
-                          flush=True)
-            if other is None:
-                other = model.output_model(helper_columns).fit(X, Y[:, helper_columns])
+
+    def fit_with_helper(model, X, Y, on_epoch):
+        mine = [c for c in range(Y.shape[1]) if c not in helper_columns]
+        here = model.output_model(mine).fit(X, Y[:, mine], on_epoch=on_epoch)
+        path = direct_part_path(dataset, params, helper_columns, model_dir)
+        other = None
+        if (wait_helper is None or wait_helper()) and path.is_file():
             try:
-                model.join_outputs([(mine, here), (helper_columns, other)])
+                other = LWPR.load(path)
             except ValueError as err:
-                print(f"  direct: the helper's part does not fit this map ({err}); fitting it here", file=sys.stderr,
+                print(f"  direct: the helper's part {path} is unusable ({err}); fitting it here", file=sys.stderr,
                       flush=True)
-                other = model.output_model(helper_columns).fit(X, Y[:, helper_columns])
-                model.join_outputs([(mine, here), (helper_columns, other)])
-            path.unlink(missing_ok=True)
-    return fit_map("direct", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain, fit)
+        if other is None:
+            other = model.output_model(helper_columns).fit(X, Y[:, helper_columns])
+        try:
+            model.join_outputs([(mine, here), (helper_columns, other)])
+        except ValueError as err:
+            print(f"  direct: the helper's part does not fit this map ({err}); fitting it here", file=sys.stderr,
+                  flush=True)
+            other = model.output_model(helper_columns).fit(X, Y[:, helper_columns])
+            model.join_outputs([(mine, here), (helper_columns, other)])
+        path.unlink(missing_ok=True)
+    return fit_map("direct", X_train, Y_train, X_test, Y_test, params, key, model_dir, progress, plain,
+                   fit_with_helper if helper_columns else None)
 
 
 def structured_labels(model, dataset: Dataset, i: int) -> np.ndarray:

@@ -180,7 +180,7 @@ def analyse_trial(config, models, strategy: str, trajectory: float, trial: int =
     of both. Returns arrays by name (the traces' ``tau`` included)."""
     from drake_tactile.trials import mass_schedule, trial_seed
     from drake_tactile.simulation import run_trial
-    from drake_tactile.strategies import build_rig, reset_rig
+    from drake_tactile.rig import build_rig, reset_rig
     from drake_tactile.trajectories import joint_trajectory
 
     jt = joint_trajectory(config.task, trajectory, config.trajectory)

@@ -15,7 +15,8 @@ import numpy as np
 
 from drake_tactile.cli import die_with_parent
 from drake_tactile.config import ExperimentConfig
-from drake_tactile.data import collect, load_dataset
+from drake_tactile.data import collect
+from drake_tactile.dataset import load_dataset
 from drake_tactile.learning import (direct_model_path, evaluate_map, structured_labels, train_direct,
                                     train_direct_part, train_direct_structured, train_linear_in_mass)
 from drake_tactile.resolve import collection_configs

@@ -26,7 +26,7 @@ def plot_sensor_projection(paths, out) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from drake_tactile.data import load_trial
+    from drake_tactile.datafile import load_trial
 
     records = [load_trial(p) for p in paths]
     records.sort(key=lambda r: r[1].get("mass", float(r[0]["mass"][0])))

@@ -50,18 +50,14 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, OutputPort
-from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, LogVectorOutput, Multiplexer, TrajectorySource
-from pydrake.trajectories import PiecewisePolynomial
+from pydrake.systems.framework import OutputPort
+from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
 
 from drake_tactile.config import ExperimentConfig
 from drake_tactile.tasks import TaskSpec, task_spec
-from drake_tactile.inertial import PayloadRegressor, sphere_pi, theta_from_pi
+from drake_tactile.inertial import sphere_pi, theta_from_pi
+from drake_tactile.payload_regressor import PayloadRegressor
 from drake_tactile.linear_in_mass import LinearInMassModel
-from drake_tactile.pid import set_pid_integral
-from drake_tactile.station import Station, make_station
-from drake_tactile.systems.composite import add_composite_controller
 from drake_tactile.systems.direct_map import DirectMap
 from drake_tactile.systems.inertial_estimator import (DEFAULT_THETA_STD, InertialParameterEstimator, InertialPrior,
                                                      make_planned_inertial_feedforward)
@@ -355,128 +351,3 @@ def add_tactile_physics(builder, station, ctx):
 
     return StrategyParts(ff.GetOutputPort("tau"), _mass_estimate(builder, est.mass_port, est.mass_variance_port),
                          reset)
-
-
-# ----------------------------------------------------------------------------- the test rig
-
-
-@dataclass
-class Rig:
-    """A built test diagram with the handles a trial needs; one rig serves every trial of
-    its (strategy, trajectory): :func:`reset_rig` starts each."""
-
-    strategy: str
-    diagram: object
-    simulator: Simulator
-    station: Station
-    jt: JointTrajectory
-    loggers: dict
-    """VectorLogSinks, each sampled at t_k, k = 0 .. n: ``state`` (plant, ground truth), ``tau``
-    (the station's ``arm.torque_applied``: at t_{k+1} the torque applied in step k), ``s`` (pads),
-    ``mass_estimate`` (rows m_hat, Q) for the estimating strategies, and the station ports
-    asked for by name (:func:`build_rig`'s ``log_ports``)."""
-    composite: object
-    parts: StrategyParts
-    x_desired: np.ndarray = field(repr=False, default=None)
-
-    @property
-    def scene(self):
-        return self.station.scene
-
-
-def desired_samples(desired: TrajectorySource, time_step: float, n: int) -> np.ndarray:
-    """The ``desired`` source's output at t_k = k time_step, k = 0 .. n-1, shape (n, size):
-    evaluated through the system itself, so these are the very values it feeds the loop."""
-    ctx = desired.CreateDefaultContext()
-    port = desired.get_output_port()
-    out = np.empty((n, port.size()))
-    for k in range(n):
-        ctx.SetTime(k * time_step)
-        out[k] = port.Eval(ctx)
-    return out
-
-
-def disturbance_trajectory(config: ExperimentConfig) -> PiecewisePolynomial:
-    """The external push as a zero-order hold: ``force_N`` on [start, start + duration)."""
-    d = config.disturbance
-    f = np.asarray(d.force_N, dtype=float).reshape(3, 1)
-    t0, t1 = float(d.start_s), float(d.start_s + d.duration_s)
-    breaks = [0.0, t0, t1, t1 + 1.0] if t0 > 0 else [0.0, t1, t1 + 1.0]
-    values = [np.zeros((3, 1)), f, np.zeros((3, 1)), np.zeros((3, 1))] if t0 > 0 else [f, np.zeros((3, 1)),
-                                                                                      np.zeros((3, 1))]
-    return PiecewisePolynomial.ZeroOrderHold(breaks, np.hstack(values))
-
-
-def build_rig(strategy_name: str, config: ExperimentConfig, jt: JointTrajectory, models: Models,
-                   log_ports=()) -> Rig:
-    """The closed-loop test diagram of ``strategy_name`` on trajectory ``jt`` (module
-    docstring); ``config`` is the resolved experiment config. ``log_ports``: further station
-    output ports to log every step, each under its port name in ``loggers``."""
-    spec = check_strategy(strategy_name, config.task)
-    missing = [m for m in spec.needs if getattr(models, m) is None]
-    if missing:
-        raise ValueError(f"strategy {strategy_name!r} needs trained models: {', '.join(missing)}")
-    dt = config.scene.time_step
-    builder = DiagramBuilder()
-    station = make_station(builder, config.scene, config.sensing)
-    n = station.n_joints
-
-    desired = builder.AddNamedSystem("desired", TrajectorySource(jt.traj, output_derivative_order=2))
-    desired_qv = builder.AddNamedSystem("desired_state", Demultiplexer([2 * n, n]))
-    builder.Connect(desired.get_output_port(), desired_qv.get_input_port())
-    fraction = config.control.feedback_fraction
-    kp, kd = fraction * np.asarray(config.pid.kp), fraction * np.asarray(config.pid.kd)
-    ki = fraction * np.asarray(config.pid.ki) if spec.integral else None
-    composite = add_composite_controller(builder, kp=kp, kd=kd, ki=ki, name="feedback", n=n)
-    builder.Connect(station.GetOutputPort("arm.state_measured"), composite.estimated_state)
-    builder.Connect(desired_qv.get_output_port(0), composite.desired_state)
-    builder.Connect(composite.output, station.GetInputPort("arm.actuation"))
-    if config.disturbance.active():
-        push = builder.AddNamedSystem("push", TrajectorySource(disturbance_trajectory(config)))
-        builder.Connect(push.get_output_port(), station.GetInputPort("object.external_force"))
-
-    x_desired = desired_samples(desired, dt, jt.n_steps + 10)
-    ctx = BuildContext(config, models, jt, desired.get_output_port(), x_desired)
-    parts = spec.add(builder, station, ctx)
-    builder.Connect(parts.feedforward, composite.feedforward)
-
-    # Every logged signal is a state or a ground-truth latch: the loggers' publish at t_{k+1}
-    # evaluates no controller output (the torque of step k+1 is computed once, at its update).
-    loggers = {
-        "state": LogVectorOutput(station.GetOutputPort("plant.state"), builder, dt),
-        "tau": LogVectorOutput(station.GetOutputPort("arm.torque_applied"), builder, dt),
-        "s": LogVectorOutput(station.GetOutputPort("tactile.s"), builder, dt),
-    }
-    if parts.mass_estimate is not None:
-        loggers["mass_estimate"] = LogVectorOutput(parts.mass_estimate, builder, dt)
-    for name in log_ports:
-        loggers[name] = LogVectorOutput(station.GetOutputPort(name), builder, dt)
-    for name, port in parts.logs.items():
-        if name in loggers:
-            raise ValueError(f"strategy {strategy_name!r} logs {name!r}, a name the rig uses itself")
-        loggers[name] = LogVectorOutput(port, builder, dt)
-    for name, logger in loggers.items():
-        logger.set_name("log_" + name.replace(".", "_"))
-    diagram = builder.Build()
-    diagram.set_name(f"{config.task}_{strategy_name}")
-    return Rig(strategy_name, diagram, Simulator(diagram), station, jt, loggers, composite, parts, x_desired)
-
-
-def reset_rig(rig: Rig, config: ExperimentConfig, mass: float, seed: int) -> np.ndarray:
-    """Starts a trial on ``rig``: everything to its defaults at t = 0, the station reset
-    (object at ``mass`` settled in the hand of the still arm at the trajectory's start,
-    sensors latched and seeded from ``seed``), a low-gain PID's integral holding the arm,
-    the strategy's own reset (e.g. the Kalman prior), the logs cleared. Returns the
-    holding torque."""
-    context = rig.simulator.get_mutable_context()
-    context.SetTime(0.0)
-    rig.diagram.SetDefaultContext(context)
-    tau_hold = rig.station.reset(context, rig.jt.q0(), mass, seed)
-    if rig.composite.pid is not None:
-        set_pid_integral(rig.composite.pid, rig.composite.pid.GetMyMutableContextFromRoot(context), tau_hold)
-    if rig.parts.reset is not None:
-        rig.parts.reset(context, config)
-    for logger in rig.loggers.values():
-        logger.FindMutableLog(context).Clear()
-    rig.simulator.Initialize()
-    return tau_hold

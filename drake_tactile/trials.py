@@ -30,7 +30,8 @@ import numpy as np
 from drake_tactile.config import ExperimentConfig, SceneConfig, dump_config
 from drake_tactile.metrics import TAIL, mass_var_floor, mean_sd, push_metrics, trial_metrics
 from drake_tactile.simulation import run_trial
-from drake_tactile.strategies import REGISTRY, Models, Rig, build_rig, reset_rig
+from drake_tactile.rig import Rig, build_rig, reset_rig
+from drake_tactile.strategies import REGISTRY, Models
 from drake_tactile.systems.oracle import OracleFeedforward
 from drake_tactile.trajectories import arm_kinematics, joint_trajectory, trajectory_label
 

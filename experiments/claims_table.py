@@ -19,7 +19,8 @@ from pathlib import Path
 
 from drake_tactile.cli import checking, run
 from drake_tactile.tasks import task_info
-from drake_tactile.claims import CLAIMS, c2_over_replicates, cell_config, evaluate_claims, with_pushes
+from drake_tactile.claims import CLAIMS, c2_over_replicates, evaluate_claims
+from drake_tactile.claims_report import cell_config, with_pushes
 
 REPO = Path(__file__).resolve().parent.parent
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"

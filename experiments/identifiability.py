@@ -6,7 +6,7 @@
 
 For every training and test trajectory of the task (``drake_tactile.trajectories``; the
 planned path's q, v, vdot at every 1 ms step) it stacks Drake's exact payload regressor Y
-(``drake_tactile.inertial.PayloadRegressor``, pi in the grasp frame about its origin),
+(``drake_tactile.payload_regressor.PayloadRegressor``, pi in the grasp frame about its origin),
 scales its columns by reference magnitudes (m_ref = 0.03, h_ref = m_ref r, I_ref = m_ref r^2,
 r = 0.03 m the ball radius) and prints: the singular values, the condition number, the
 numerical rank at the stated relative tolerance, the base parameters (QR with column
@@ -22,7 +22,8 @@ import sys
 
 
 from drake_tactile.cli import add_config_arguments, experiment_config, run
-from drake_tactile.inertial import PI_NAMES, PayloadRegressor, identifiability, trajectory_samples
+from drake_tactile.inertial import PI_NAMES
+from drake_tactile.payload_regressor import PayloadRegressor, identifiability, trajectory_samples
 from drake_tactile.sensing import resolve_sensing
 from drake_tactile.trajectories import excited_trajectory, joint_trajectory, trajectory_names, training_trajectories
 

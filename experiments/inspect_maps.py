@@ -17,7 +17,7 @@ import sys
 import numpy as np
 
 from drake_tactile.cli import add_config_arguments, checking, experiment_config, run
-from drake_tactile.data import load_dataset
+from drake_tactile.dataset import load_dataset
 from drake_tactile.models import prepare_models
 from drake_tactile.resolve import collection_configs, resolve
 from drake_tactile.learning import nmse

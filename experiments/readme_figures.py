@@ -35,7 +35,7 @@ from drake_tactile.cli import run  # noqa: E402
 from drake_tactile.dagger_study import plot_study as plot_dagger  # noqa: E402
 from drake_tactile.figures import plot_tracking_error  # noqa: E402
 from drake_tactile.plots import plot_loop_gain  # noqa: E402
-from drake_tactile.sweep import plot_study  # noqa: E402
+from drake_tactile.sweep_tables import plot_study  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -24,7 +24,7 @@ sys.path.insert(0, str(REPO))
 
 from drake_tactile.cli import run  # noqa: E402
 from drake_tactile.strategies import REGISTRY  # noqa: E402
-from drake_tactile.sweep import _csv_text, _mean_sd, _parse_field, _short, read_results_table  # noqa: E402
+from drake_tactile.sweep_tables import csv_text, parse_field, read_results_table, seed_mean_sd, short_label  # noqa: E402
 
 
 def parse_metric(text: str) -> tuple[str, float, str]:
@@ -71,20 +71,20 @@ def study_table(folder, metrics: list[tuple[str, float, str]], only=()) -> str:
     head = f"| {key} ({what}; {spread}) | " + " | ".join(REGISTRY[s].label for s in strategies) + " |"
     out = [head, "| --- | " + " | ".join("---" for _ in strategies) + " |"]
     for v in values:
-        x = _parse_field(_csv_text(v))
+        x = parse_field(csv_text(v))
         cells = []
         for s in strategies:
             parts = []
             for name, scale, _ in metrics:
                 match = [r for r in rows if r["strategy"] == s and r[key] == x and r.get(name) is not None]
                 if match:
-                    m, sd = _mean_sd(match, name)
+                    m, sd = seed_mean_sd(match, name)
                     parts.append(_fmt(scale * m, None if sd is None else scale * sd))
                 else:
                     parts.append("-")
             cells.append(" / ".join(parts))
         if any(part != "-" for c in cells for part in c.split(" / ")):  # a row with no figure is left out
-            out.append(f"| {_short(x)} | " + " | ".join(cells) + " |")
+            out.append(f"| {short_label(x)} | " + " | ".join(cells) + " |")
     return "\n".join(out) + "\n"
 
 

@@ -41,7 +41,8 @@ import time
 
 from drake_tactile.cli import InputError, add_config_arguments, checking, experiment_config, run
 from drake_tactile.config import ExperimentConfig
-from drake_tactile.sweep import UNITS, check_scheduler, make_cells, parse_grid, run_sweep, unfinished
+from drake_tactile.sweep import UNITS, check_scheduler, run_sweep, unfinished
+from drake_tactile.sweep_cells import make_cells, parse_grid
 
 
 def main(argv=None) -> int:

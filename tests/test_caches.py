@@ -10,15 +10,9 @@ import pytest
 
 from drake_tactile import learning
 from drake_tactile.config import DataConfig, LwprParams
-from drake_tactile.data import (
-    CollectionConfigs,
-    InvalidDataFile,
-    collect,
-    load_dataset,
-    load_trial,
-    npz_bytes,
-    save_trial,
-)
+from drake_tactile.data import CollectionConfigs, collect
+from drake_tactile.datafile import InvalidDataFile, load_trial, npz_bytes, save_trial
+from drake_tactile.dataset import load_dataset
 from drake_tactile.learning import train_linear_in_mass, train_map
 from drake_tactile.lwpr import LWPR
 

@@ -5,7 +5,8 @@ import json
 
 import pytest
 
-from drake_tactile.claims import THRESHOLDS, VERDICTS, evaluate_claims, write_claims
+from drake_tactile.claims import THRESHOLDS, VERDICTS, evaluate_claims
+from drake_tactile.claims_report import write_claims
 
 BALL = (0.9, 0.95, 1.0)
 LINES = (0.45, 0.55, 0.65)
@@ -215,7 +216,7 @@ def test_claims_table_rewrites_only_the_readme_block(tmp_path, capsys):
 
 
 def test_c6_from_push_sweep_cells():
-    from drake_tactile.claims import pushed_trials, with_pushes
+    from drake_tactile.claims_report import pushed_trials, with_pushes
 
     def cell(seed, force, direct, oracle, task="dumbbell"):
         d = {"force_N": force, "start_s": 1.0, "duration_s": 0.5}

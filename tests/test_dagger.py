@@ -10,7 +10,8 @@ import pytest
 from drake_tactile.config import ExperimentConfig, LwprParams, apply_override
 from drake_tactile.dagger import dagger_rounds, record_dagger_trial, recording_key, round_key
 from drake_tactile.dagger_study import line_summary, recommend_rounds
-from drake_tactile.data import load_dataset, load_trial
+from drake_tactile.datafile import load_trial
+from drake_tactile.dataset import load_dataset
 from drake_tactile.resolve import collection_configs, resolve
 from drake_tactile.learning import train_direct
 from drake_tactile.sensing import resolve_sensing

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from drake_tactile.config import DataConfig, SensingConfig
-from drake_tactile.data import ARRAYS, CollectionConfigs, collect, load_dataset, load_trial, split_alternate
+from drake_tactile.data import CollectionConfigs, collect
+from drake_tactile.datafile import ARRAYS, load_trial
+from drake_tactile.dataset import load_dataset, split_alternate
 
 NOISE_FREE = SensingConfig(torque_noise_std=0.0, tactile_noise_std=0.0)
 SHORT = CollectionConfigs(data=DataConfig(max_steps=400, workers=1), sensing=NOISE_FREE)
@@ -123,7 +125,7 @@ def test_the_offline_filter_has_zero_phase_and_the_butterworth_gain_squared():
     """zero_phase_lowpass on a sine of f = 5 Hz at f_c = 10 Hz: the same phase, and the gain of
     a 2nd-order Butterworth run twice, 1 / (1 + (f / f_c)^4) = 16 / 17; the offline estimates
     differentiate the filtered position (v = its central difference)."""
-    from drake_tactile.data import offline_estimates, zero_phase_lowpass
+    from drake_tactile.dataset import offline_estimates, zero_phase_lowpass
 
     dt, f, fc = 1e-3, 5.0, 10.0
     t = np.arange(6000) * dt

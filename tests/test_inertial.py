@@ -1,4 +1,4 @@
-"""drake_tactile.inertial: the payload regressor against the full plant's inverse dynamics,
+"""drake_tactile.inertial and drake_tactile.payload_regressor: the payload regressor against the full plant's inverse dynamics,
 the log-Cholesky parametrisation, identifiability on constructed regressors."""
 
 import numpy as np
@@ -8,21 +8,23 @@ from pydrake.systems.framework import DiagramBuilder
 
 from drake_tactile.config import SceneConfig
 from drake_tactile.inertial import (
-    METHODS,
     PI_NAMES,
-    PayloadRegressor,
-    identifiability,
     is_physically_consistent,
     object_pi,
     pi_from_spatial_inertia,
     pi_from_theta,
     pi_theta_jacobian,
     pseudo_inertia,
-    reference_scale,
     rotational_inertia_matrix,
     spatial_inertia_from_pi,
     sphere_pi,
     theta_from_pi,
+)
+from drake_tactile.payload_regressor import (
+    METHODS,
+    PayloadRegressor,
+    identifiability,
+    reference_scale,
     wrench_regressor,
 )
 from drake_tactile.scene import build_scene, place_object

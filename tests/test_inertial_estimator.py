@@ -5,14 +5,8 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from drake_tactile.config import SceneConfig
-from drake_tactile.inertial import (
-    PayloadRegressor,
-    identifiability,
-    pi_from_theta,
-    reference_scale,
-    sphere_pi,
-    theta_from_pi,
-)
+from drake_tactile.inertial import pi_from_theta, sphere_pi, theta_from_pi
+from drake_tactile.payload_regressor import PayloadRegressor, identifiability, reference_scale
 from drake_tactile.systems.inertial_estimator import (
     DEFAULT_OMEGA,
     InertialFeedforward,

@@ -105,7 +105,7 @@ def test_direct_map_fitted_with_a_helper_is_the_single_process_fit(tmp_path, mon
     # here; a helper that dies leaves its outputs to this process. Either way the map must be
     # the file a single process fits.
     import drake_tactile.models as models_module
-    from drake_tactile.data import load_dataset
+    from drake_tactile.dataset import load_dataset
     from drake_tactile.resolve import collection_configs
     from drake_tactile.learning import direct_model_path, train_direct
 

@@ -3,7 +3,13 @@
 import numpy as np
 import pytest
 
-from drake_tactile.data import CollectionConfigs, build_collection_rig, initialize_trial, record_trial, tracking_errors
+from drake_tactile.data import (
+    CollectionConfigs,
+    build_collection_rig,
+    initialize_trial,
+    record_trial,
+    tracking_errors,
+)
 from drake_tactile.pid import hold_torque
 from drake_tactile.trajectories import joint_trajectory
 

@@ -13,7 +13,8 @@ from drake_tactile.resolve import resolve
 from drake_tactile.inspection import predicted_sensor_slope, push_response
 from drake_tactile.simulation import run_trial
 from drake_tactile.station import INPUTS, OUTPUTS, make_station
-from drake_tactile.strategies import Models, build_rig, reset_rig
+from drake_tactile.rig import build_rig, reset_rig
+from drake_tactile.strategies import Models
 from drake_tactile.trajectories import joint_trajectory
 
 NOISE_FREE = SensingConfig(torque_noise_std=0.0, tactile_noise_std=0.0)

@@ -10,7 +10,8 @@ import pytest
 from pydrake.common.yaml import yaml_load_typed
 
 from drake_tactile.config import ExperimentConfig, config_hash
-from drake_tactile.sweep import make_cells, model_key, parse_grid, split_values, train_key
+from drake_tactile.sweep import model_key, train_key
+from drake_tactile.sweep_cells import make_cells, parse_grid, split_values
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -142,12 +143,12 @@ def test_sweep_cli_rejects_bad_grids(tmp_path):
 
 
 def test_mean_sd_over_seeds_or_over_one_cells_trials():
-    from drake_tactile.sweep import _mean_sd
+    from drake_tactile.sweep_tables import seed_mean_sd
     # three seeds: mean 2, sample s.d. 1 (deviations -1, 0, 1 over n - 1 = 2)
-    assert _mean_sd([{"x": 1.0}, {"x": 2.0}, {"x": 3.0}], "x") == pytest.approx((2.0, 1.0))
+    assert seed_mean_sd([{"x": 1.0}, {"x": 2.0}, {"x": 3.0}], "x") == pytest.approx((2.0, 1.0))
     # one seed: the cell's own s.d. over its trials
-    assert _mean_sd([{"x": 5.0, "x_sd": 0.25}], "x") == (5.0, 0.25)
-    assert _mean_sd([{"x": 5.0, "x_sd": None}], "x") == (5.0, None)
+    assert seed_mean_sd([{"x": 5.0, "x_sd": 0.25}], "x") == (5.0, 0.25)
+    assert seed_mean_sd([{"x": 5.0, "x_sd": None}], "x") == (5.0, None)
 
 
 def test_study_table_by_hand(tmp_path):

@@ -108,7 +108,7 @@ class LearningConfig:
     """The torque maps' training data as a practitioner prepares them offline: > 0, the
     recorded joint positions, torques and pad readings low-passed at this cutoff forward and
     backward (zero phase, no lag), v and vdot differentiated from the filtered positions
-    (data.offline_estimates); 0, the recorded causal samples; -1, the sensing model's
+    (dataset.offline_estimates); 0, the recorded causal samples; -1, the sensing model's
     default (:data:`INPUT_FILTER_HZ`). The recordings stay as they are; the filter is part
     of the model cache key."""
     sensor_input_filter_hz: float = -1.0

@@ -69,7 +69,8 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from drake_tactile import _grasp_kernels as _kernels
 from drake_tactile.config import SceneConfig
-from drake_tactile.inertial import PayloadRegressor, pi_from_theta, sphere_pi, theta_from_pi
+from drake_tactile.inertial import pi_from_theta, sphere_pi, theta_from_pi
+from drake_tactile.payload_regressor import PayloadRegressor
 
 DEFAULT_THETA_STD = np.array([1.0, 0.5, 0.5, 0.5, 0.005, 0.005, 0.005, 0.01, 0.01, 0.01])
 """Prior std of theta: alpha and d_i (dimensionless: a factor e^(2 std) on the mass, e^std
@@ -139,7 +140,7 @@ class InertialParameterEstimator(LeafSystem):
     """The EKF over theta (module docstring).
 
     Args:
-        regressor: a :class:`~drake_tactile.inertial.PayloadRegressor` (default: one for
+        regressor: a :class:`~drake_tactile.payload_regressor.PayloadRegressor` (default: one for
             ``scene_config``).
         time_step: update period [s].
         theta0, P0: prior mean (10) and covariance ((10, 10), or its diagonal);
