@@ -34,7 +34,7 @@ from drake_tactile.errors import InputError, one_line
 
 EXIT_OK, EXIT_FAILED_TRIALS, EXIT_INPUT, EXIT_BUG, EXIT_INTERRUPTED = 0, 1, 2, 70, 130
 
-__all__ = ["InputError", "checking", "run", "one_line", "die_with_parent", "worker_signals", "worker_pool",
+__all__ = ["InputError", "checking", "run", "one_line", "die_with_parent", "worker_signals",
            "add_config_arguments", "experiment_config", "apply_overrides", "QUICK",
            "EXIT_OK", "EXIT_FAILED_TRIALS", "EXIT_INPUT", "EXIT_BUG", "EXIT_INTERRUPTED"]
 
@@ -231,20 +231,3 @@ def worker_signals() -> None:
     (the worker ignores SIGINT and prints nothing), and the worker dies with its parent."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with_parent()
-
-
-def _pool_worker_init(initializer, initargs) -> None:
-    worker_signals()
-    if initializer is not None:
-        initializer(*initargs)
-
-
-def worker_pool(processes: int, initializer=None, initargs=()):
-    """A ``multiprocessing`` pool of fresh interpreters (``spawn``) whose workers follow
-    :func:`worker_signals` (no traceback of their own on Ctrl-C; they die with the tool),
-    then run ``initializer(*initargs)``. Use it as a context manager: leaving the block
-    terminates the workers, also on Ctrl-C."""
-    import multiprocessing
-
-    return multiprocessing.get_context("spawn").Pool(processes, initializer=_pool_worker_init,
-                                                     initargs=(initializer, initargs))

@@ -15,12 +15,11 @@ from pathlib import Path
 import numpy as np
 
 from drake_tactile.artifacts import atomic_write_text, git_commit, strict_json_dumps, versions
-from drake_tactile.cli import worker_pool
 from drake_tactile.config import ExperimentConfig, config_hash, dump_config
 from drake_tactile.cache import MODEL_DIR
-from drake_tactile.lwpr import LWPR
 from drake_tactile.metrics import TAIL, mean_sd
 from drake_tactile.models import prepare_models
+from drake_tactile.pool import Pool
 from drake_tactile.strategies import Models
 from drake_tactile.trials import run_guarded_trial
 
@@ -33,11 +32,9 @@ STUDY_REFERENCE = "dynamics"
 """The strategy the direct map's rounds are compared with (the paper's claim C5)."""
 
 
-def _eval_worker(args):
-    """Worker: the trials ``jobs`` of one strategy; the direct map from ``model_path`` if
-    given, else the models of :func:`~drake_tactile.models.prepare_models`."""
-    config, strategy, jobs, model_path = args
-    models = Models(direct=LWPR.load(model_path)) if model_path else prepare_models(config, progress=False)[0]
+def _eval_group(jobs, config: ExperimentConfig, strategy: str, models: Models) -> list[dict]:
+    """The trials ``jobs`` (trajectory, trial) of one strategy on one trajectory, in
+    whichever process runs them (one rig for all)."""
     rigs: dict = {}
     out = []
     for trajectory, trial in jobs:
@@ -52,17 +49,16 @@ def _eval_worker(args):
     return out
 
 
-def run_trials(config: ExperimentConfig, strategy: str, trajectories, model_path=None) -> list[dict]:
-    """``config.trials`` trials of ``strategy`` on each of ``trajectories`` in up to
-    ``config.data.workers`` processes; one record per trial (status, reason, hand RMSE
-    whole and over the last :data:`~drake_tactile.metrics.TAIL` steps, wall time)."""
+def run_trials(config: ExperimentConfig, strategy: str, trajectories, models: Models, pool: Pool | None = None
+               ) -> list[dict]:
+    """``config.trials`` trials of ``strategy`` with ``models`` on each of ``trajectories``,
+    one trajectory at a time to each worker of ``pool`` (None: here); one record per trial
+    (status, reason, hand RMSE whole and over the last :data:`~drake_tactile.metrics.TAIL`
+    steps, wall time), in (trajectory, trial) order."""
     jobs = [(float(tr), k) for tr in trajectories for k in range(config.trials)]
-    workers = max(1, min(int(config.data.workers), len(jobs)))
-    path = str(model_path) if model_path else None
-    if workers == 1:
-        return _eval_worker((config, strategy, jobs, path))
-    with worker_pool(workers) as pool:
-        parts = pool.map(_eval_worker, [(config, strategy, jobs[i::workers], path) for i in range(workers)])
+    groups = [[j for j in jobs if j[0] == float(tr)] for tr in dict.fromkeys(float(t) for t in trajectories)]
+    pool = pool or Pool(1)
+    parts = list(pool.map_unordered(_eval_group, groups, config, strategy, models))
     order = {j: i for i, j in enumerate(jobs)}
     return sorted((r for p in parts for r in p), key=lambda r: order[(r["trajectory"], r["trial"])])
 
@@ -108,8 +104,13 @@ def run_study(config: ExperimentConfig, rounds: int, out_dir, *, progress: bool 
     reference strategy's figures on the same trajectories. Writes ``out_dir/dagger.json``
     after every round (a round or reference whose config hash is already there is reused),
     then ``dagger.csv`` and ``dagger_curve.png`` (drawn from the saved JSON). Returns the
-    JSON's content. ``config`` is resolved."""
+    JSON's content. ``config`` is resolved. One process pool (drake_tactile/pool.py, of
+    ``config.data.workers`` processes) serves the whole study."""
+    with Pool(config.data.workers) as pool:
+        return _run_study(config, rounds, out_dir, progress, pool)
 
+
+def _run_study(config: ExperimentConfig, rounds: int, out_dir, progress: bool, pool: Pool) -> dict:
     if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
         raise ValueError(f"rounds must be an integer >= 0, got {rounds!r}")
     out_dir = Path(out_dir)
@@ -135,8 +136,8 @@ def run_study(config: ExperimentConfig, rounds: int, out_dir, *, progress: bool 
     def save():
         atomic_write_text(json_path, strict_json_dumps(doc, indent=1))
 
-    def evaluate(cfg, strategy, model_path=None):
-        recs = run_trials(cfg, strategy, validation + test, model_path)
+    def evaluate(cfg, strategy, models):
+        recs = run_trials(cfg, strategy, validation + test, models, pool)
         return {"validation": line_summary([r for r in recs if r["trajectory"] in validation]),
                 "test": line_summary([r for r in recs if r["trajectory"] in test]), "trials": recs}
 
@@ -147,9 +148,9 @@ def run_study(config: ExperimentConfig, rounds: int, out_dir, *, progress: bool 
         _log(f"reference {STUDY_REFERENCE}: reused from {json_path}")
     else:
         _log(f"reference {STUDY_REFERENCE}: models, then {config.trials} trial(s) on each of {validation + test}")
-        _, regression = prepare_models(ref_cfg, progress=progress)
+        ref_models, _ = prepare_models(ref_cfg, progress=progress, pool=pool)
         t0 = time.perf_counter()
-        doc["reference"] = {"config_hash": h, "strategy": STUDY_REFERENCE, **evaluate(ref_cfg, STUDY_REFERENCE),
+        doc["reference"] = {"config_hash": h, "strategy": STUDY_REFERENCE, **evaluate(ref_cfg, STUDY_REFERENCE, ref_models),
                             "eval_wall_s": time.perf_counter() - t0}
     save()
     for r in range(rounds + 1):
@@ -162,12 +163,12 @@ def run_study(config: ExperimentConfig, rounds: int, out_dir, *, progress: bool 
             continue
         _log(f"round {r}: the direct map after {r} DAgger round(s)")
         t0 = time.perf_counter()
-        models, regression = prepare_models(cfg, progress=progress)
+        models, regression = prepare_models(cfg, progress=progress, pool=pool)
         t_models = time.perf_counter() - t0
         reg = regression["direct"]
         model_path = MODEL_DIR / reg["model_file"]
         t0 = time.perf_counter()
-        ev = evaluate(cfg, "direct", model_path)
+        ev = evaluate(cfg, "direct", Models(direct=models.direct))
         entry = {"round": r, "config_hash": h, "samples": reg["samples"], "training_samples": reg["training_samples"],
                  "recorded_samples": reg.get("dagger", {}).get("recorded_samples", 0),
                  "receptive_fields": reg["receptive_fields"], "nmse_heldout": reg["nmse"],

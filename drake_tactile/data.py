@@ -27,7 +27,6 @@ import numpy as np
 
 from drake_tactile.artifacts import git_commit
 from drake_tactile.cache import DATA_DIR
-from drake_tactile.cli import worker_pool
 from drake_tactile.datafile import FORMAT_VERSION, drake_version, save_trial, trial_file_problem
 from drake_tactile.config import (
     DataConfig,
@@ -264,14 +263,15 @@ def collect(
     copies: int = 0,
     cache_dir=None,
     progress: bool = True,
+    pool=None,
 ) -> list[Path]:
     """Records (or finds in the cache) one file per (mass context, trajectory, copy); returns
     the paths ordered mass-major, then trajectory, then copy (0 = the trajectory itself,
     1..``copies`` its excited copies, :func:`trial_trajectory`).
 
-    ``trajectories`` default to the task's two training trajectories. Uncached trials run in
-    up to ``configs.data.workers`` processes; each trajectory's workspace is checked (reach,
-    IK) before any simulation. Progress goes to stderr.
+    ``trajectories`` default to the task's two training trajectories. Uncached trials run on
+    ``pool`` (a :class:`~drake_tactile.pool.Pool`; None: in this process); each trajectory's
+    workspace is checked (reach, IK) before any simulation. Progress goes to stderr.
     """
     check_task(task)
     configs = configs or CollectionConfigs()
@@ -303,22 +303,14 @@ def collect(
     # Reject paths the arm cannot follow before any simulation (raises WorkspaceError).
     for tr in sorted({j[2] for j in jobs}):
         joint_trajectory(task, tr, configs.trajectory)
-    workers = max(1, min(int(configs.data.workers), len(jobs)))
+    workers = 1 if pool is None else min(pool.size, len(jobs))
     bar = Progress(len(jobs), f"collect {task}", "trial", enabled=progress)
     worst = [0.0]
 
-    def report(i, result):
-        _, _, err = result
+    results = map(_collect_one, jobs) if pool is None else pool.map_unordered(_collect_one, jobs)
+    for _, _, err in results:
         worst[0] = max(worst[0], err["hand_rmse"])
         bar.update(1, f"hand rmse {err['hand_rmse'] * 1e3:.3f} mm")
-
-    if workers == 1:
-        for i, job in enumerate(jobs, 1):
-            report(i, _collect_one(job))
-    else:
-        with worker_pool(workers) as pool:
-            for i, result in enumerate(pool.imap_unordered(_collect_one, jobs), 1):
-                report(i, result)
     bar.close(f"collect {task}: recorded {len(jobs)} of {len(paths)} trials ({len(paths) - len(jobs)} cached) "
               f"in {bar.elapsed:.1f} s on {workers} worker(s), worst hand rmse {worst[0] * 1e3:.3f} mm -> {cache_dir}")
     return paths

@@ -101,16 +101,18 @@ def offline_estimates(recording: dict, time_step: float, cutoff_hz: float) -> di
 
 
 def load_dataset(task: str, masses, trajectories=None, configs: CollectionConfigs | None = None, *,
-                 copies: int = 0, cache_dir=None, progress: bool = True, input_filter_hz: float = 0.0) -> Dataset:
+                 copies: int = 0, cache_dir=None, progress: bool = True, input_filter_hz: float = 0.0,
+                 pool=None) -> Dataset:
     """Collects (cached) and loads the data of ``masses`` x ``trajectories`` x (the
-    trajectory and its ``copies`` excited copies). ``input_filter_hz`` > 0: every
-    recording prepared by :func:`offline_estimates`."""
+    trajectory and its ``copies`` excited copies; the uncached ones recorded on ``pool``).
+    ``input_filter_hz`` > 0: every recording prepared by :func:`offline_estimates`."""
     configs = configs or CollectionConfigs()
     masses = [check_mass(m) for m in masses]
     if trajectories is None:
         trajectories = training_trajectories(task, configs.trajectory)
     trajectories = [parse_trajectory(task, tr, configs.trajectory) for tr in trajectories]
-    paths = collect(task, masses, trajectories, configs, copies=copies, cache_dir=cache_dir, progress=progress)
+    paths = collect(task, masses, trajectories, configs, copies=copies, cache_dir=cache_dir, progress=progress,
+                    pool=pool)
     contexts, plain, digests = [], [], []
     per_context = len(trajectories) * (copies + 1)
     for i in range(len(masses)):

@@ -2,24 +2,23 @@
 
 ``run_experiment(config, out_dir)`` is the library API behind ``experiments/run_diagram.py``:
 the config resolved (drake_tactile/resolve.py), the maps prepared (models.py), the test
-trials (trials.py) run in up to ``config.data.workers`` processes, one (strategy,
-trajectory) group at a time, and everything written into a results folder that is complete
+trials (trials.py) run on the run's process pool (pool.py), one (strategy, trajectory)
+group at a time, and everything written into a results folder that is complete
 or absent (artifacts.ResultsFolder): metrics.json, config.yaml, every trial's traces, the
 figures drawn from them, diagrams, claims and an index page.
 """
 
-import multiprocessing
 import sys
 import time
 from pathlib import Path
 
 from drake_tactile.artifacts import ResultsFolder, versions
 from drake_tactile.claims_report import write_claims
-from drake_tactile.cli import worker_pool
 from drake_tactile.config import ExperimentConfig, config_hash, dump_config
 from drake_tactile.models import prepare_models
 from drake_tactile.page import write_index
-from drake_tactile.progress import Progress, report, shared_progress
+from drake_tactile.pool import Pool
+from drake_tactile.progress import Progress
 from drake_tactile.resolve import defaults_applied, resolve, trial_trajectories
 from drake_tactile.strategies import REGISTRY
 from drake_tactile.tasks import task_spec
@@ -32,34 +31,25 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-_WORKER: dict = {}
-"""In a trial worker: the config, the models, the built rigs and the output folder (set by
-:func:`_init_trial_worker`)."""
-
-
-def _init_trial_worker(progress_init, progress_args, config, models, out_dir: str) -> None:
-    """A trial worker gets the resolved config and the prepared models themselves (pickled
-    once per worker), not their description to prepare again."""
-    progress_init(*progress_args)
-    _WORKER.update(config=config, models=models, rigs={}, out=Path(out_dir))
-
-
-def _run_combo(jobs) -> list[dict]:
-    """The trials ``jobs`` of one (strategy, trajectory) in this worker (:data:`_WORKER`): one
+def _run_combo(jobs, config: ExperimentConfig, models, out_dir: str) -> list[dict]:
+    """The trials ``jobs`` of one (strategy, trajectory), in whichever process runs it: one
     rig built for all of them and dropped after."""
-    w = _WORKER
+    rigs: dict = {}
     results = []
     for strategy, trajectory, trial in jobs:
-        rec = run_guarded_trial(w["config"], w["models"], strategy, trajectory, trial, w["rigs"], w["out"])
+        rec = run_guarded_trial(config, models, strategy, trajectory, trial, rigs, Path(out_dir))
         results.append(rec)
-        if rec["status"] == "ok":
-            report(f"{strategy} {trajectory:g}: {rec['ee_tracking_rmse_m'] * 1e3:.3f} mm")
-        else:
-            report(f"{strategy} {trajectory:g}: failed")
+        if rec["status"] != "ok":
             print(f"  {strategy} traj {trajectory:g} trial {trial}: FAILED: {rec['reason']}", file=sys.stderr,
                   flush=True)
-    w["rigs"].clear()
     return results
+
+
+def _postfix(results: list[dict]) -> str:
+    r = results[-1]
+    if r["status"] != "ok":
+        return f"{r['strategy']} {r['trajectory']:g}: failed"
+    return f"{r['strategy']} {r['trajectory']:g}: {r['ee_tracking_rmse_m'] * 1e3:.3f} mm"
 
 
 def combos(jobs) -> list[list]:
@@ -73,14 +63,18 @@ def combos(jobs) -> list[list]:
 
 
 def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: Path | None = None,
-                   replay=()) -> dict:
+                   replay=(), scheduler: str | None = None) -> dict:
     """The whole experiment; writes results to ``out_dir`` and returns the metrics.
 
     The run is written into a temporary sibling folder and moved into place at the end
     (:class:`~drake_tactile.artifacts.ResultsFolder`, ``manifest.json`` last): an interrupted
     or failed run leaves ``out_dir`` as it was, so its config.yaml always describes the
     metrics.json beside it. ``replay``: strategies whose first trial on each test
-    trajectory gets a 3-D replay in ``replays/`` (drake_tactile/replay.py)."""
+    trajectory gets a 3-D replay in ``replays/`` (drake_tactile/replay.py).
+
+    One process pool (drake_tactile/pool.py) serves the data collection, the training and
+    the trials: a LocalCluster of ``config.data.workers`` processes, or the Dask cluster at
+    ``scheduler``."""
     t_start = time.perf_counter()
     given, config = config, resolve(config)
     with ResultsFolder(out_dir, config_hash=config_hash(config)) as results_folder:
@@ -91,35 +85,32 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: 
         _log(f"{config.task}: running with")
         for n in notes:
             _log(f"  {n}")
-        _log(f"[1/4] data + models for {config.task}: strategies {', '.join(config.strategies)}")
-        t0 = time.perf_counter()
-        models, regression = prepare_models(config)
-        t_models = time.perf_counter() - t0
-        _log(f"[2/4] diagrams -> {Path(out_dir) / 'diagrams'}")
-        from drake_tactile.diagrams import export_strategy_diagrams
+        with Pool(config.data.workers, scheduler) as pool:
+            if pool.parallel:
+                _log(f"pool: {pool.describe()}")
+            _log(f"[1/4] data + models for {config.task}: strategies {', '.join(config.strategies)}")
+            t0 = time.perf_counter()
+            models, regression = prepare_models(config, pool=pool)
+            t_models = time.perf_counter() - t0
+            _log(f"[2/4] diagrams -> {Path(out_dir) / 'diagrams'}")
+            from drake_tactile.diagrams import export_strategy_diagrams
 
-        export_strategy_diagrams(config, models, out / "diagrams")
-        if export_diagrams is not None:
-            export_strategy_diagrams(config, models, Path(export_diagrams))
-        jobs = [(s, tr, k) for s in config.strategies for tr in trial_trajectories(config) for k in range(config.trials)]
-        workers = max(1, min(config.data.workers, len(jobs)))
-        _log(f"[3/4] {len(jobs)} test trials on {workers} worker(s)")
-        t0 = time.perf_counter()
-        groups = combos(jobs)
-        ctx, bar = multiprocessing.get_context("spawn"), Progress(len(jobs), "trials", "trial")
-        with shared_progress(bar, ctx) as (init, initargs):
-            if workers == 1:
-                _WORKER.update(config=config, models=models, rigs={}, out=out)
-                results = [r for g in groups for r in _run_combo(g)]
-                _WORKER.clear()
-            else:
-                # One (strategy, trajectory) at a time to whichever worker is free: each
-                # builds only the rigs of the groups it runs.
-                with worker_pool(min(workers, len(groups)), initializer=_init_trial_worker,
-                                 initargs=(init, initargs, config, models, str(out))) as pool:
-                    results = [r for part in pool.imap_unordered(_run_combo, groups) for r in part]
-        bar.close(f"trials: {len(jobs)} in {bar.elapsed:.1f} s on {workers} worker(s)")
-        t_test = time.perf_counter() - t0
+            export_strategy_diagrams(config, models, out / "diagrams")
+            if export_diagrams is not None:
+                export_strategy_diagrams(config, models, Path(export_diagrams))
+            jobs = [(s, tr, k) for s in config.strategies for tr in trial_trajectories(config)
+                    for k in range(config.trials)]
+            workers = min(pool.size, len(jobs))
+            _log(f"[3/4] {len(jobs)} test trials on {workers} worker(s)")
+            t0 = time.perf_counter()
+            bar, results = Progress(len(jobs), "trials", "trial"), []
+            # One (strategy, trajectory) at a time to whichever worker is free: each builds
+            # only the rigs of the groups it runs.
+            for part in pool.map_unordered(_run_combo, combos(jobs), config, models, str(out.resolve())):
+                results += part
+                bar.update(len(part), _postfix(part))
+            bar.close(f"trials: {len(jobs)} in {bar.elapsed:.1f} s on {workers} worker(s)")
+            t_test = time.perf_counter() - t0
         order = {(s, tr, k): i for i, (s, tr, k) in enumerate(jobs)}
         results.sort(key=lambda r: order[(r["strategy"], r["trajectory"], r["trial"])])
         metrics = {

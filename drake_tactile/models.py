@@ -1,19 +1,16 @@
 """The learned maps a run needs: data collected (cached), maps trained (cached), held-out checks.
 
-``prepare_models(config)`` returns the :class:`~drake_tactile.strategies.Models` the
-config's strategies need and a ``regression`` record per map (metrics.json). An untrained
-direct map is fitted in two processes (a second interpreter fits all its outputs but the
-last while the linear-in-mass maps train here).
+``prepare_models(config, pool=pool)`` returns the :class:`~drake_tactile.strategies.Models`
+the config's strategies need and a ``regression`` record per map (metrics.json). Uncached
+data is recorded on the run's pool (drake_tactile/pool.py); on a parallel pool an untrained
+direct map is fitted in two processes (a pool worker fits all its outputs but the last
+while the linear-in-mass maps train here).
 """
 
-import multiprocessing
-import pickle
-import subprocess
 import sys
 
 import numpy as np
 
-from drake_tactile.cli import die_with_parent
 from drake_tactile.config import ExperimentConfig
 from drake_tactile.data import collect
 from drake_tactile.dataset import load_dataset
@@ -27,8 +24,9 @@ from drake_tactile.strategies import REGISTRY, Models
 __all__ = ["prepare_models", "DIRECT_OUTPUTS"]
 
 
-def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Models, dict]:
-    """Collects (cached) the data and trains (cached) the maps the strategies need.
+def prepare_models(config: ExperimentConfig, progress: bool = True, pool=None) -> tuple[Models, dict]:
+    """Collects (cached) the data and trains (cached) the maps the strategies need; the
+    uncached data recorded and the direct map's helper run on ``pool`` (None: all here).
 
     Returns the models and a ``regression`` record per map: ``nmse`` the held-out nMSE per
     output on the interleaved samples (the paper's split: every second sample of the
@@ -52,7 +50,7 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
         key = (tuple(masses), copies, hz)
         if key not in datasets:
             datasets[key] = load_dataset(config.task, masses, config.training_trajectories, cc, copies=copies,
-                                         input_filter_hz=hz, progress=progress)
+                                         input_filter_hz=hz, progress=progress, pool=pool)
         return datasets[key]
 
     def record(name, tm, masses, xy, kind):
@@ -77,25 +75,27 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
     val_masses = sorted(({m1, m2} if wanted & {"torque", "sensor"} else set())
                         | (set(config.learning.direct_masses) if wanted & {"direct", "direct_structured"} else set()))
     if val_masses:
-        collect(config.task, val_masses, config.validation_trajectories, cc, progress=progress)
-    # An untrained direct map is fitted in two processes (its data recorded first): a second
-    # interpreter fits all its outputs but the last while the linear-in-mass maps train here,
+        collect(config.task, val_masses, config.validation_trajectories, cc, progress=progress, pool=pool)
+    # An untrained direct map is fitted in two processes (its data recorded first): a pool
+    # worker fits all its outputs but the last while the linear-in-mass maps train here,
     # then train_direct below fits the last and joins the helper's (LWPR.join_outputs; a
     # failed helper only means train_direct fits its outputs itself).
     helper, helper_columns = None, []
     if "direct" in wanted and wanted & {"torque", "sensor"} and config.learning.direct_dagger_rounds == 0 \
-            and config.data.workers > 1 and not multiprocessing.current_process().daemon \
+            and pool is not None and pool.parallel \
             and not direct_model_path(dataset(config.learning.direct_masses, "direct"),
                                       config.learning.direct).exists():
         helper_columns = list(range(DIRECT_OUTPUTS - 1))
-        helper = _start_direct_training(config, helper_columns)
+        helper = _start_direct_training(pool, config, helper_columns)
 
     def wait_helper() -> bool:
-        code = helper.wait()
-        if code != 0:
-            print(f"  direct: the training process exited with code {code}; fitting its outputs here",
+        try:
+            helper.result()
+        except Exception as err:  # noqa: BLE001 - any failure of the helper: its outputs are fitted here
+            print(f"  direct: the training task failed ({type(err).__name__}: {err}); fitting its outputs here",
                   file=sys.stderr, flush=True)
-        return code == 0
+            return False
+        return True
 
     try:
         for kind, target, noise_var in (("torque", "tau", noise_tau), ("sensor", "s", noise_s)):
@@ -137,10 +137,9 @@ def prepare_models(config: ExperimentConfig, progress: bool = True) -> tuple[Mod
                     "recorded_files": [p.name for p in last.recorded]}
     finally:
         # Not needed any more (the map was found cached after all) or a failure here: the
-        # helper must not outlive this call.
-        if helper is not None and helper.poll() is None:
-            helper.kill()
-            helper.wait()
+        # helper is cancelled if it has not started (a running one ends with the pool).
+        if helper is not None and not helper.done():
+            helper.cancel()
     return models, regression
 
 
@@ -148,26 +147,16 @@ DIRECT_OUTPUTS = 3
 """The direct map's outputs: the three arm joints' torques."""
 
 
-def _start_direct_training(config: ExperimentConfig, columns) -> subprocess.Popen:
-    """prepare_models' helper: a fresh interpreter (not a multiprocessing child, which would
-    re-run the caller's main module) that fits the direct map's outputs ``columns``
-    (:func:`~drake_tactile.learning.train_direct_part`); the resolved config goes in on its
-    stdin pickled, the columns on its command line."""
-    proc = subprocess.Popen([sys.executable, "-c", "import sys; from drake_tactile.models import "
-                             "_train_direct_main; _train_direct_main(sys.stdin.buffer.read(), sys.argv[1:])",
-                             *[str(c) for c in columns]], stdin=subprocess.PIPE,
-                            start_new_session=True)  # Ctrl-C goes to the caller, which kills it
-    proc.stdin.write(pickle.dumps(config))
-    proc.stdin.close()
-    return proc
+def _start_direct_training(pool, config: ExperimentConfig, columns):
+    """prepare_models' helper on a worker of ``pool``: the direct map's outputs ``columns``
+    fitted into the model cache's part file (:func:`_train_direct_part`). Returns its future."""
+    return pool.submit(_train_direct_part, config, [int(c) for c in columns])
 
 
-def _train_direct_main(config_pickle: bytes, columns) -> None:
+def _train_direct_part(config: ExperimentConfig, columns) -> str:
     """The helper's body: the resolved config -> the direct map's outputs ``columns`` fitted
-    into the model cache's part file."""
-    die_with_parent()
-    config = pickle.loads(config_pickle)
+    into the model cache's part file; returns its path."""
     base = load_dataset(config.task, config.learning.direct_masses, config.training_trajectories,
                         collection_configs(config), copies=config.learning.excited_copies("direct"), progress=False,
                         input_filter_hz=config.learning.input_filter("direct"))
-    train_direct_part(base, config.learning.direct, [int(c) for c in columns])
+    return str(train_direct_part(base, config.learning.direct, columns))

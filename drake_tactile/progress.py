@@ -2,11 +2,8 @@
 
 :class:`Progress` draws a tqdm bar on stderr when stderr is a terminal; otherwise it draws
 nothing. Either way, closing it with a ``summary`` prints that one line (the bar itself is
-erased), so a log file gets one line per stage and a terminal a live bar.
-
-Work done in ``multiprocessing`` worker processes reports to a bar of the parent through
-:func:`shared_progress` (a queue the workers get through the pool's initializer) and
-:func:`report` (called by a worker after each item).
+erased), so a log file gets one line per stage and a terminal a live bar. Work on a
+process pool (drake_tactile/pool.py) is counted in the parent as its results come back.
 """
 
 from __future__ import annotations
@@ -14,7 +11,6 @@ from __future__ import annotations
 import sys
 import threading
 import time
-from contextlib import contextmanager
 from typing import Iterable, Iterator
 
 from tqdm import tqdm
@@ -93,62 +89,3 @@ def progress_bar(iterable: Iterable, desc: str, unit: str = "it", *, total: int 
             bar.update(1)
     finally:
         bar.close(summary or f"{desc}: {bar.n} {unit}{'s' if bar.n != 1 else ''} in {bar.elapsed:.1f} s")
-
-
-# ----------------------------------------------------------------------------- across processes
-
-_STOP = "\x00progress-stop"
-"""The message that ends a listener (no postfix is ever this string)."""
-_QUEUE = None
-"""In a worker process: the queue to the parent's bar (set by the pool's initializer)."""
-_LOCAL: Progress | None = None
-"""In the parent: the bar that :func:`report` updates when no queue is set (work run
-in-process)."""
-
-
-def _init_worker(queue) -> None:
-    global _QUEUE
-    _QUEUE = queue
-
-
-def report(postfix: str | None = None) -> None:
-    """Counts one item done on the current :func:`shared_progress` bar (from a worker
-    process or from the parent itself); a no-op outside one."""
-    if _QUEUE is not None:
-        _QUEUE.put(postfix)
-    elif _LOCAL is not None:
-        _LOCAL.update(1, postfix)
-
-
-@contextmanager
-def shared_progress(bar: Progress, mp_context):
-    """Makes :func:`report` count on ``bar`` from this process and from the workers of a
-    pool made with ``initializer, initargs`` = the yielded pair, e.g.::
-
-        with shared_progress(bar, ctx) as (init, initargs):
-            with ctx.Pool(n, initializer=init, initargs=initargs) as pool: ...
-
-    ``mp_context`` is the pool's ``multiprocessing`` context. ``bar`` is not closed here.
-    """
-    global _LOCAL
-    # A SimpleQueue writes each message to its pipe before put() returns, so everything a
-    # worker reported before its results came back precedes the stop message put below.
-    queue = mp_context.SimpleQueue()
-
-    def listen():
-        while True:
-            msg = queue.get()
-            if msg == _STOP:
-                return
-            bar.update(1, msg)
-
-    thread = threading.Thread(target=listen, name="progress-listener", daemon=True)
-    thread.start()
-    previous, _LOCAL = _LOCAL, bar
-    try:
-        yield _init_worker, (queue,)
-    finally:
-        _LOCAL = previous
-        queue.put(_STOP)
-        thread.join(timeout=5.0)
-        queue.close()

@@ -167,33 +167,7 @@ def _trials_task(config: ExperimentConfig, models_and_regression, jobs, keep_tra
             "worker": f"{socket.gethostname()}:{os.getpid()}"}
 
 
-
-
 # ----------------------------------------------------------------------------- files
-
-
-def check_scheduler(address: str, timeout_s: float = 5.0) -> None:
-    """An :class:`~drake_tactile.cli.InputError` naming ``address`` unless something accepts a
-    TCP connection there within ``timeout_s`` (checked before any work; Dask's own client
-    waits ~40 s and then fails with a traceback)."""
-    from urllib.parse import urlsplit
-
-    from drake_tactile.errors import InputError
-
-    parts = urlsplit(address if "://" in address else f"tcp://{address}")
-    if parts.scheme not in ("tcp", "tls"):
-        raise InputError(f"--scheduler {address}: expected tcp://HOST:PORT (or tls://), got scheme {parts.scheme!r}")
-    try:
-        host, port = parts.hostname, parts.port
-    except ValueError as err:
-        raise InputError(f"--scheduler {address}: {err}") from None
-    if not host or port is None:
-        raise InputError(f"--scheduler {address}: expected tcp://HOST:PORT")
-    try:
-        socket.create_connection((host, port), timeout=timeout_s).close()
-    except OSError as err:
-        raise InputError(f"--scheduler {address}: nothing answers at {host}:{port} "
-                         f"({err.strerror or type(err).__name__}); start one with `dask scheduler`") from None
 
 
 def write_cell(out_dir: Path, cell: Cell, result: dict, provenance: dict) -> Path:

@@ -25,6 +25,7 @@ if __name__ == "__main__":
 from drake_tactile.cli import add_config_arguments, checking, experiment_config, run  # noqa: E402
 from drake_tactile.cache import DATA_DIR  # noqa: E402
 from drake_tactile.data import collect  # noqa: E402
+from drake_tactile.pool import Pool  # noqa: E402
 from drake_tactile.resolve import collection_configs, resolve  # noqa: E402
 from drake_tactile.trajectories import joint_trajectory, parse_trajectory  # noqa: E402
 
@@ -71,7 +72,8 @@ def _main(argv) -> int:
         for tr in trajectories:
             joint_trajectory(config.task, tr, config.trajectory)  # reachable: checked before any work
     t0 = time.perf_counter()
-    paths = collect(args.task, masses, trajectories, configs, cache_dir=args.out)
+    with Pool(config.data.workers) as pool:
+        paths = collect(args.task, masses, trajectories, configs, cache_dir=args.out, pool=pool)
     for path in paths:
         print(path)
     print(f"{len(paths)} files in {time.perf_counter() - t0:.2f} s", file=sys.stderr)

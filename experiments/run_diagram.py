@@ -9,10 +9,14 @@ trials -> metrics.json, figures and diagram exports.
     python experiments/run_diagram.py --task ball --set sensing.tactile_noise_std=2e-6
     python experiments/run_diagram.py --task dumbbell --replay tactile,pid_low_gain   # + 3-D replays
     python experiments/run_diagram.py --task ball --split validation   # tune here, not on test
+    python experiments/run_diagram.py --task ball --scheduler tcp://HOST:8786   # on a Dask cluster
 
 Options map onto drake_tactile.config.ExperimentConfig; --config takes a YAML file of it
 (an unknown key is an error naming it); --set key=value overrides one field (dotted path,
-value parsed as YAML); --check only resolves the config. Exit code: 0 all trials ok, 1 some
+value parsed as YAML); --check only resolves the config. The data collection, training and
+trials run on one process pool: a LocalCluster of data.workers processes (--set
+data.workers=N; 1 runs everything in this process), or with --scheduler an existing Dask
+cluster whose workers import drake_tactile and share this machine's files. Exit code: 0 all trials ok, 1 some
 trials failed (recorded in metrics.json with a reason), 2 bad input or environment (one
 line), 130 interrupted, 70 a bug (one line and the path of a log with the traceback).
 """
@@ -31,6 +35,7 @@ from drake_tactile.artifacts import check_results_target
 from drake_tactile.cli import add_config_arguments, checking, experiment_config, run
 from drake_tactile.config import dump_config
 from drake_tactile.experiment import run_experiment
+from drake_tactile.pool import check_scheduler
 from drake_tactile.resolve import defaults_applied, resolve
 from drake_tactile.trials import summary_table
 
@@ -50,6 +55,9 @@ def _main(argv) -> int:
     p.add_argument("--replay", metavar="STRATEGY[,STRATEGY]",
                    help="after the run, write 3-D replays (HTML) of these strategies' first trial on each test "
                         "trajectory to <out>/replays/")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on the Dask cluster of this scheduler (tcp://HOST:PORT) instead of a LocalCluster of "
+                        "data.workers processes")
     p.add_argument("--check", action="store_true",
                    help="only resolve and check the config: print it (YAML) and the defaults it runs with, exit 0 "
                         "(or 2 naming what is wrong); nothing is simulated or written")
@@ -62,6 +70,8 @@ def _main(argv) -> int:
         out = Path(args.out) if args.out else REPO / "results" / default_out
         if not args.check:
             check_results_target(out)
+            if args.scheduler:
+                check_scheduler(args.scheduler)
         replay = [s.strip() for s in args.replay.split(",") if s.strip()] if args.replay else []
         unknown = [s for s in replay if s not in config.strategies]
         if unknown:
@@ -73,7 +83,7 @@ def _main(argv) -> int:
         return 0
     t0 = time.perf_counter()
     metrics = run_experiment(given, out, export_diagrams=REPO / "diagrams" if args.export_diagrams else None,
-                             replay=replay)
+                             replay=replay, scheduler=args.scheduler)
     print(summary_table(metrics))
     print(f"results in {out} ({time.perf_counter() - t0:.1f} s)")
     failed = [r for r in metrics["trials"] if r.get("status") == "failed"]

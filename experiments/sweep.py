@@ -41,7 +41,8 @@ import time
 
 from drake_tactile.cli import InputError, add_config_arguments, checking, experiment_config, run
 from drake_tactile.config import ExperimentConfig
-from drake_tactile.sweep import UNITS, check_scheduler, run_sweep, unfinished
+from drake_tactile.pool import Pool, check_scheduler
+from drake_tactile.sweep import UNITS, run_sweep, unfinished
 from drake_tactile.sweep_cells import make_cells, parse_grid
 
 
@@ -79,38 +80,23 @@ def _main(argv) -> int:
         if args.scheduler and unfinished(cells, args.out):
             check_scheduler(args.scheduler)
 
-    from dask.distributed import Client, LocalCluster
-
     n_done_before = len(cells) - len(unfinished(cells, args.out))
     t0 = time.perf_counter()
-    cluster = client = None
+    todo = bool(unfinished(cells, args.out))  # all done: no pool, only the table and plots are rewritten
+    n = args.workers if args.workers is not None else os.cpu_count() or 1
     try:
-        if not unfinished(cells, args.out):  # all done: only the table and plots are rewritten
-            pass
-        elif args.scheduler:
-            try:
-                client = Client(args.scheduler, timeout="10s")
-            except (OSError, TimeoutError) as err:
-                raise InputError(f"--scheduler {args.scheduler}: no Dask scheduler answered ({err})") from None
-        else:
-            n = args.workers if args.workers is not None else os.cpu_count() or 1
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
-            client = Client(cluster)
-        if client is not None and not args.no_progress:
-            print(f"dask: {client.scheduler.address}, {len(client.scheduler_info()['workers'])} worker(s)",
-                  file=sys.stderr, flush=True)
-        report = run_sweep(cells, args.out, client, unit=args.unit, keep_traces=args.traces,
-                           progress=not args.no_progress, grid=grid)
+        with Pool(n, args.scheduler, always_dask=todo) if todo else Pool(1) as pool:
+            client = pool.client
+            if client is not None and not args.no_progress:
+                print(f"dask: {client.scheduler.address}, {len(client.scheduler_info()['workers'])} worker(s)",
+                      file=sys.stderr, flush=True)
+            report = run_sweep(cells, args.out, client, unit=args.unit, keep_traces=args.traces,
+                               progress=not args.no_progress, grid=grid)
     except KeyboardInterrupt:
         done = len(cells) - len(unfinished(cells, args.out))
         print(f"interrupted: {done - n_done_before} cells finished in this run, {done} of {len(cells)} in all; "
               "run the same command to resume", file=sys.stderr)
         return 130
-    finally:
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
     for cid, overrides, seed, err in report.failed:
         print(f"failed: cell {cid} {overrides} seed {seed}: {err}", file=sys.stderr)
     summary = report.as_dict()

@@ -239,28 +239,6 @@ def test_ctrl_c_during_the_trials_stops_every_process_without_a_traceback(tmp_pa
     assert [p for p in listed if p.split()[1][0] != "Z"] == []  # dead (a zombie not yet reaped by init is dead)
 
 
-def test_pool_workers_die_with_a_killed_parent(tmp_path):
-    """SIGKILL leaves no time to stop a pool: the workers must notice themselves."""
-    script = ("import time\nfrom drake_tactile.cli import worker_pool\n"
-              "if __name__ == '__main__':\n"
-              "    with worker_pool(2) as pool:\n"
-              "        pool.map_async(time.sleep, [60, 60])\n"
-              "        time.sleep(3.0)\n"
-              "        print(' '.join(str(p.pid) for p in pool._pool), flush=True)\n"
-              "        time.sleep(60)\n")
-    path = tmp_path / "parent.py"
-    path.write_text(script)
-    proc = subprocess.Popen([sys.executable, str(path)], stdout=subprocess.PIPE, text=True)
-    pids = [int(p) for p in proc.stdout.readline().split()]
-    assert len(pids) == 2
-    proc.kill()
-    proc.wait()
-    deadline = time.time() + 5.0
-    while time.time() < deadline and any(Path(f"/proc/{p}").exists() for p in pids):
-        time.sleep(0.1)
-    assert not any(Path(f"/proc/{p}").exists() for p in pids)
-
-
 # ----------------------------------------------------------------------------- config values
 
 

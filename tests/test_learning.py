@@ -1,8 +1,5 @@
 """learning.py: nMSE, per-input LWPR widths, and the on-disk model cache."""
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -99,15 +96,20 @@ def _quick_config(init_D):
     return resolve(cfg)
 
 
+def _helper_that_fails(config, columns):
+    raise RuntimeError("the helper broke")
+
+
 @pytest.mark.parametrize("helper_fails", [False, True])
 def test_direct_map_fitted_with_a_helper_is_the_single_process_fit(tmp_path, monkeypatch, capsys, helper_fails):
-    # prepare_models fits the direct map's outputs 0-1 in a second interpreter and output 2
-    # here; a helper that dies leaves its outputs to this process. Either way the map must be
-    # the file a single process fits.
+    # On a parallel pool prepare_models fits the direct map's outputs 0-1 on a pool worker and
+    # output 2 here; a helper that fails leaves its outputs to this process. Either way the
+    # map must be the file a single process fits.
     import drake_tactile.models as models_module
     from drake_tactile.dataset import load_dataset
-    from drake_tactile.resolve import collection_configs
     from drake_tactile.learning import direct_model_path, train_direct
+    from drake_tactile.pool import Pool
+    from drake_tactile.resolve import collection_configs
 
     cfg = _quick_config(41.5 if helper_fails else 41.25)
     base = load_dataset(cfg.task, cfg.learning.direct_masses, cfg.training_trajectories,
@@ -118,18 +120,20 @@ def test_direct_map_fitted_with_a_helper_is_the_single_process_fit(tmp_path, mon
     started = []
     real_start = models_module._start_direct_training
 
-    def start(config, columns):
+    def start(pool, config, columns):
         started.append(list(columns))
         if helper_fails:
-            return subprocess.Popen([sys.executable, "-c", "raise SystemExit(3)"])
-        return real_start(config, columns)
+            return pool.submit(_helper_that_fails, config, columns)
+        return real_start(pool, config, columns)
 
     monkeypatch.setattr(models_module, "_start_direct_training", start)
     try:
-        models, _ = models_module.prepare_models(cfg, progress=False)
+        with Pool(2) as pool:
+            models, _ = models_module.prepare_models(cfg, progress=False, pool=pool)
         assert started == [[0, 1]]
-        # the helper's part was joined, or (it died) its outputs were fitted here, said so
-        assert ("exited with code 3; fitting its outputs here" in capsys.readouterr().err) == helper_fails
+        # the helper's part was joined, or (it failed) its outputs were fitted here, said so
+        said = "the training task failed (RuntimeError: the helper broke); fitting its outputs here"
+        assert (said in capsys.readouterr().err) == helper_fails
         single = train_direct(base, cfg.learning.direct, model_dir=tmp_path, progress=False)
         assert path.read_bytes() == single.path.read_bytes()
         assert models.direct.to_bytes() == single.model.to_bytes()

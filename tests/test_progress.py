@@ -1,11 +1,10 @@
 """Progress bars: a live bar on a terminal, one summary line otherwise, counts across processes."""
 
 import io
-import multiprocessing
 import sys
 
 from drake_tactile import progress
-from drake_tactile.progress import Progress, progress_bar, report, shared_progress
+from drake_tactile.progress import Progress, progress_bar
 
 
 def test_not_a_terminal_prints_only_the_summary(capsys):
@@ -38,18 +37,6 @@ def test_terminal_draws_a_bar_then_the_summary(monkeypatch):
     out = stream.getvalue()
     assert "train torque_m0.005:   0%" in out and "0/4" in out  # drawn (tqdm redraws at most every 0.1 s)
     assert out.rstrip("\n").endswith("torque_m0.005: trained")
-
-
-def test_shared_progress_counts_items_of_worker_processes_and_the_parent():
-    ctx = multiprocessing.get_context("spawn")
-    bar = Progress(5, "trials", enabled=False)
-    with shared_progress(bar, ctx) as (init, initargs):
-        with ctx.Pool(2, initializer=init, initargs=initargs) as pool:
-            pool.map(report, ["a", "b", "c", "d"])  # each worker call counts one item
-        report("in the parent")
-    assert bar.n == 5
-    report("outside")  # no bar: a no-op
-    assert bar.n == 5
 
 
 def test_lwpr_fit_reports_each_epoch_without_changing_the_fit():
