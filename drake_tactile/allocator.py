@@ -5,7 +5,7 @@ glibc's ``malloc``/``free`` (with ``malloc_consolidate``) are ~21 % of a plant-a
 benchmark here (``perf record python benchmarks/step_cost.py --plant-only``: Drake's
 discrete step allocates and frees its scratch every step, numpy its temporaries). With
 mimalloc, tcmalloc or jemalloc preloaded a plant step is ~25-30 % cheaper and the results
-are bit for bit the same (README, "Speed"). A library cannot be swapped in after the process has started (memory already
+are bit for bit the same (docs/speed.md). A library cannot be swapped in after the process has started (memory already
 handed out by one allocator must be freed by it), so :func:`preload_fast_allocator`, the
 first statement of a simulating CLI, re-executes the interpreter with the library in
 ``LD_PRELOAD`` before anything heavy is imported; child processes (the trial and data
@@ -34,7 +34,7 @@ CANDIDATES = (
     ("tcmalloc", "libtcmalloc_minimal.so.4"),
     ("jemalloc", "libjemalloc.so.2"),
 )
-"""(name, soname) in order of preference (their costs: README "Speed", ``step_cost.py
+"""(name, soname) in order of preference (their costs: docs/speed.md, ``step_cost.py
 --plant-only``)."""
 _MARK = "DRAKE_TACTILE_ALLOCATOR_PRELOADED"
 _LIB_DIRS = ("/usr/lib/x86_64-linux-gnu", "/usr/lib/aarch64-linux-gnu", "/usr/lib64", "/usr/lib",

@@ -2,7 +2,7 @@
 that die with their parent.
 
 Every tool in ``experiments/`` runs its ``main`` through :func:`run`, which turns what
-happened into an exit code (README "Exit codes"):
+happened into an exit code (docs/tools.md "Exit codes"):
 
 * 0: done; 1: trials ran and some failed (the tool returns it; the failures are recorded);
 * 2: bad input or environment: one line ``error: ...`` naming the key, file or address

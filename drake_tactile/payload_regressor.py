@@ -31,7 +31,7 @@ cheapest is the default:
 * ``autodiff``: one ``CalcInverseDynamics`` on the ``AutoDiffXd`` plant whose payload
   inertia carries the derivatives d/d pi.
 
-Their costs per call: ``python benchmarks/regressor_cost.py`` (README "Speed").
+Their costs per call: ``python benchmarks/regressor_cost.py`` (docs/speed.md).
 
 Identifiability
 ---------------

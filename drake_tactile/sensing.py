@@ -82,7 +82,7 @@ REALISTIC = dict(
     tactile_noise_std=3e-6,
     tactile_drift_std=1e-6,
 )
-"""The realistic model's defaults (sources and reasoning: README, "Sensing")."""
+"""The realistic model's defaults (sources and reasoning: docs/physics.md, "Sensing")."""
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@
 
 Drake allows no event to change a parameter, so a time-varying object mass (the hidden
 context) is applied *between* ``Simulator.AdvanceTo`` calls through
-:meth:`drake_tactile.station.Station.set_object_mass` (its cost: README "Speed").
+:meth:`drake_tactile.station.Station.set_object_mass` (its cost: docs/speed.md).
 
 Convention: control step k runs from t_k = k dt to t_{k+1}; ``mass_fn(k, t_k)`` is the
 object mass during step k (set just before the plant's discrete update at t_k). With

@@ -178,7 +178,7 @@ def spring_torque_matrix(scene, plant_context) -> np.ndarray:
     with the torque -J_G^T kappa R_WG N^T s, J_G the translational Jacobian of G on the arm
     joints. So T s is the arm torque that the pads' springs ask for at readings s, the
     slope d tau / d s of an exact inverse-dynamics model (measured on the training data
-    across mass contexts: README "The direct map in closed loop")."""
+    across mass contexts: docs/direct_map.md)."""
     plant = scene.plant
     arm_v = [j.velocity_start() for j in scene.arm_joints]
     G = scene.grasp_frame

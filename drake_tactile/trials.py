@@ -1,7 +1,7 @@
 """One test trial: its seed, the mass schedule, the run, its metrics and traces, the error
 boundary around it; and the summary of many.
 
-Metrics of a trial (``metrics.json``, documented in the README; computed by the pure
+Metrics of a trial (``metrics.json``, documented in docs/tools.md; computed by the pure
 functions of :mod:`drake_tactile.metrics`, which documents the alignment of the logged
 signals):
 

@@ -4,6 +4,7 @@
     python experiments/loop_gain.py --task dumbbell --strategy direct --trajectory 0.55
     python experiments/loop_gain.py --task ball --strategy direct --every 25
     python experiments/loop_gain.py --plot results/loop_gain/dumbbell_direct_0.55   # redraw from the saved arrays
+    python experiments/loop_gain.py --table results/loop_gain/dumbbell_direct_0.55 ...  # docs/direct_map.md's table
 
 At every --every-th step of the trial: the whole diagram's one-step modes (spectral radius,
 and the largest |lambda| of the modes that alternate sign step to step), the station's
@@ -91,7 +92,7 @@ def _main(argv) -> int:
 
 
 def summary_table(rows: list[dict]) -> str:
-    """The README's table of loop analyses (one row each, from their loop_gain.json)."""
+    """The loop table of docs/direct_map.md: one row per analysis, from its loop_gain.json."""
     def fmt(v, spec=".3g"):
         return "-" if v is None else format(v, spec)
 

@@ -1,22 +1,28 @@
 #!/usr/bin/env python3
-"""The README's figures in docs/, redrawn from saved results (nothing is simulated).
+"""The figures of the documentation pages (docs/*.md), drawn into docs/ from saved results
+(nothing is simulated).
 
     python experiments/readme_figures.py [--out docs]
 
 Draws, from whichever of these exist (a missing source is reported and skipped):
 
-* ``tracking_error_<run>.png``: hand error over time per strategy (drake_tactile.figures.
-  plot_tracking_error) of results/ball, results/dumbbell, results/ball_realistic and
-  results/dumbbell_realistic;
-* ``study_noise_<task>.png``: the sensing-noise study (results/study/noise_{joint,tactile}_<task>):
-  mass nMSE and hand RMSE (dumbbell: over the last 2000 steps) against the joint and the
-  tactile noise scale;
-* ``study_push_<task>.png``: the push study (results/study/push_<task>_seeds): hand RMSE
-  during and after the push and the mass estimate's bias during it, per push;
-* ``dagger_dumbbell.png``: the direct map's last-2000 hand RMSE per DAgger round
-  (results/dagger_dumbbell/dagger.json);
-* ``loop_gain_dumbbell_<strategy>_0.55.png``: the closed-loop analysis of the paper's and the
-  structured direct map on the dumbbell's middle line (results/loop_gain/, experiments/loop_gain.py).
+* ``tracking_error_<run>.png`` (docs/results.md): hand error over time per strategy
+  (drake_tactile.figures.plot_tracking_error) of results/ball, results/dumbbell,
+  results/ball_realistic and results/dumbbell_realistic;
+* ``study_noise_<task>.png`` (docs/studies.md): the sensing-noise study
+  (results/study/noise_{joint,tactile}_<task>): mass nMSE and hand RMSE (dumbbell: over the
+  last 2000 steps) against the joint and the tactile noise scale;
+* ``study_push_<task>.png`` (docs/studies.md): the push study (results/study/push_<task>_seeds):
+  hand RMSE during and after the push and the mass estimate's bias during it, per push;
+* ``dagger_dumbbell.png`` (docs/studies.md): the direct map's last-2000 hand RMSE per DAgger
+  round (results/dagger_dumbbell/dagger.json);
+* ``loop_gain_dumbbell_<strategy>_0.55.png`` (docs/direct_map.md): the closed-loop analysis of
+  the paper's and the structured direct map on the dumbbell's middle line (results/loop_gain/,
+  experiments/loop_gain.py).
+
+The README's replay picture and the results page's screenshot come from
+experiments/screenshots.py; the inertial estimates (docs/results.md) are a run's
+``inertial_pi_vs_truth.png`` (drake_tactile.figures.plot_inertial_estimates).
 """
 
 from __future__ import annotations

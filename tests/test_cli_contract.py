@@ -1,4 +1,4 @@
-"""The command-line tools' contract (drake_tactile/cli.py, README "Exit codes"): a results
+"""The command-line tools' contract (drake_tactile/cli.py, docs/tools.md "Exit codes"): a results
 folder is replaced only if it is empty or an earlier run's; exit codes 0 / 1 / 2 / 130 / 70
 with one line on stderr; every config value checked at resolve, list items included."""
 

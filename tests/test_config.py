@@ -25,7 +25,7 @@ def test_apply_override():
 def test_excited_copies_per_map():
     from drake_tactile.resolve import resolve
     lc = LearningConfig()
-    # -1: the task's validated default, filled in by resolve (README "Defaults")
+    # -1: the task's validated default, filled in by resolve (docs/defaults.md)
     with pytest.raises(ValueError, match="torque_excited_copies"):
         lc.excited_copies("torque")
     for task, n, n_direct in (("ball", 2, 1), ("dumbbell", 4, 0)):

@@ -4,7 +4,7 @@
 7.2): over the last 2000 steps of every test line the structured direct map's hand RMSE is
 below the dynamics pathway's, with the claims' own threshold (drake_tactile.claims:
 direct_better_ratio), evaluated by the claims code on the trials' records. (The paper's
-literal map fails C5, README "The direct map in closed loop"; its 14-input map is left out
+literal map fails C5, docs/direct_map.md; its 14-input map is left out
 here to keep the suite short.)
 """
 

@@ -52,9 +52,9 @@ INPUT_FILTER_HZ = {"ideal": {"torque": 0.0, "sensor": 0.0, "direct": 0.0, "direc
                    "realistic": {"torque": 0.0, "sensor": 0.0, "direct": 10.0, "direct_structured": 10.0}}
 """The default of each map's ``learning.<kind>_input_filter_hz`` per sensing model: none for
 the exact signals of the ideal model; under realistic sensing chosen on the validation
-trajectories for the direct maps (README "Defaults"). The torque and sensor maps keep the
+trajectories for the direct maps (docs/direct_map.md, "Realistic sensing"). The torque and sensor maps keep the
 recorded samples: the Kalman filters of ``dynamics`` and ``tactile`` evaluate them at the
-measured, causal sample, and a map fitted to lag-free data is worse there (README)."""
+measured, causal sample, and a map fitted to lag-free data is worse there (docs/direct_map.md)."""
 
 
 @dataclass
@@ -85,13 +85,13 @@ class LearningConfig:
     direct_structured: LwprParams = field(default_factory=lambda: LwprParams(init_D=30.0, init_D_acc=30.0, n_epochs=3))
     """The learned part mu_0 of the structured direct map (x -> tau - T(q) s;
     drake_tactile/structured_direct.py); init_D and n_epochs chosen on the validation
-    trajectories (README "Defaults")."""
+    trajectories (docs/direct_map.md)."""
     torque_excited_copies: int = -1
     """Excited copies (DataConfig.excitation) of each training trajectory added to the
     torque maps' data, per labelled mass; 0 = the paper's data alone (2 PID-tracked
     trajectories). Needed for the dynamics pathway (see ExcitationConfig). -1 = the task's
-    default, chosen on its validation trajectory (``TaskSpec.excited_copies``; README
-    "Defaults"), filled in by ``experiment.resolve``."""
+    default, chosen on its validation trajectory (``TaskSpec.excited_copies``;
+    docs/defaults.md), filled in by ``experiment.resolve``."""
     sensor_excited_copies: int = -1
     """Likewise for the sensor maps."""
     direct_excited_copies: int = -1

@@ -16,8 +16,8 @@ class SensingConfig:
     and pad noise) or ``realistic`` (a real arm of the LWR-III class: quantised, noisy
     encoders; velocity and acceleration by causal filtered finite differences, so noisy and
     lagging; joint torque sensors with noise and a per-trial bias; pads with noise and a
-    slow random-walk drift). An explicitly set field wins in either model. The README's
-    "Sensing" section gives each realistic default's source.
+    slow random-walk drift). An explicitly set field wins in either model. The "Sensing"
+    section of docs/physics.md gives each realistic default's source.
     """
     RULES: ClassVar[dict] = {
         "model": Rule(choices=("ideal", "realistic")),
@@ -62,7 +62,7 @@ class DisturbanceConfig:
     """An external force pushing the held object (station input ``object.external_force``,
     a world-frame force at the held body's centre): ``force_N`` from ``start_s`` for
     ``duration_s`` seconds of a test trial, zero otherwise (and by default). Each component
-    within +-1000 N (the grip holds 6-12 N, README "Tools": a larger figure is a typo)."""
+    within +-1000 N (the grip holds 6-12 N, docs/tools.md: a larger figure is a typo)."""
     RULES: ClassVar[dict] = {"force_N": Rule(low=-1e3, high=1e3, length=3), "start_s": NONNEGATIVE,
                               "duration_s": NONNEGATIVE}
     """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""

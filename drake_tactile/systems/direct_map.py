@@ -21,7 +21,7 @@ set is rebuilt when the query leaves that ball). The set is a memo kept on the s
 like the last prediction: it never changes a value, only which RFs are tested (the
 bound is exact, see ``lwpr._kernels._candidate_q_near``), so any context gets the same
 numbers. ``near_radius`` = 0 scans every RF each call (``predict_one_packed_into``); the
-default radius's cost against the full scan is measured in the README's "Speed".
+default radius's cost against the full scan is measured in docs/speed.md.
 """
 
 import numpy as np

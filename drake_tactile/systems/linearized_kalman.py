@@ -14,7 +14,8 @@ update itself is unchanged: Sigma_j(m) = (1 - l)^2 c1_j^2 + l^2 c2_j^2 + noise_v
 l = (m - m1)/(m2 - m1) at the current estimate, then eqs. 10-11. The error is second
 order in the tracking error dx (the residual of the expansion), which is small in closed
 loop; tests/test_linearized_kalman.py checks one update against the exact filter at a
-measured x near the plan, and the README's table compares whole trials.
+measured x near the plan, and docs/defaults.md compares whole trials
+(``control.estimator``).
 
 Built from Drake's own systems (no Python per step): a zero-order-hold ``TrajectorySource``
 of the per-step coefficients, a ``Multiplexer`` and a discrete ``SymbolicVectorSystem``
