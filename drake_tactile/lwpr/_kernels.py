@@ -1103,3 +1103,162 @@ def predict_one_packed_into(P, A, nrf, norm_in, norm_out, qcut, cutoff, kern, x,
         y[m] = yv * norm_out[m]
         cf[m] = cv * norm_out[m]
     return True
+
+
+# ---- batch prediction from the pack -----------------------------------------------------
+TILE = 32
+"""Samples predicted together by ``predict_batch_packed`` (the lanes of its loops)."""
+
+
+@njit(cache=True)
+def first_nonfinite(X):
+    """The flat index of the first NaN or infinity in X (n, N), or -1 if there is none."""
+    n, N = X.shape
+    for t in range(n):
+        for i in range(N):
+            if not math.isfinite(X[t, i]):
+                return t * N + i
+    return -1
+
+
+@njit(cache=True)
+def predict_batch_packed(P, A, nrf, norm_in, norm_out, qcut, cutoff, kern, X, want_conf, Y, Cf):
+    """Predictions Y and (if ``want_conf``) confidences Cf (n, M) in output units of the raw
+    samples X (n, N) from the prediction pack (``LWPR._packed_args()``; ``A`` is not read,
+    the pack holds the scan's numbers): for every sample the numbers of
+    ``predict_one_packed_into`` bit for bit (Cf is left unspecified without ``want_conf``).
+
+    Returns -1, or the flat index of the first NaN or infinity in X (then nothing is
+    predicted): the batch is validated once, up front.
+
+    The samples are taken TILE at a time and each output's RFs visited in ascending order
+    once per tile, each RF's numbers applied to all the tile's samples in one loop (SIMD
+    across samples): per sample the same operations in the same order as the single-sample
+    path, so the same results. An RF's q is summed over dimensions 0..N-1 for every sample
+    of the tile and dropped for the tile as soon as no sample's partial sum is <= qcut
+    (the terms are >= 0, see ``_candidate_q``); the samples it activates above the cutoff
+    are then gathered so that its local model runs over those alone."""
+    bad = first_nonfinite(X)
+    if bad >= 0:
+        return bad
+    n, N = X.shape
+    M = nrf.shape[0]
+    b = 2 * N
+    xt = np.empty((N, TILE))   # the tile's normalised samples, dimension-major
+    q = np.empty(TILE)
+    lane = np.empty(TILE, dtype=np.int64)
+    wl = np.empty(TILE)
+    tmp = np.empty((N, TILE))
+    s = np.empty(TILE)
+    yp = np.empty(TILE)
+    sg = np.empty(TILE)
+    sum_w = np.empty(TILE)
+    sum_wy = np.empty(TILE)
+    sum_wyy = np.empty(TILE)
+    sum_conf = np.empty(TILE)
+    for t0 in range(0, n, TILE):
+        nt = min(TILE, n - t0)
+        for i in range(N):
+            for l in range(nt):
+                xt[i, l] = X[t0 + l, i] / norm_in[i]
+        for m in range(M):
+            for l in range(nt):
+                sum_w[l] = 0.0
+                sum_wy[l] = 0.0
+                sum_wyy[l] = 0.0
+                sum_conf[l] = 0.0
+            for k in range(nrf[m]):
+                if P[m, k, b + PK_TRUST] == 0.0:
+                    continue
+                # the activation scan: dimension 0 for all samples, then 1..N-1 while any
+                # sample's partial sum stays <= qcut
+                c = P[m, k, PK_SCAN]
+                dd = P[m, k, PK_SCAN + 1]
+                alive = 0
+                for l in range(nt):
+                    d = xt[0, l] - c
+                    ql = 0.0 + d * d * dd
+                    q[l] = ql
+                    alive += ql <= qcut
+                i = 1
+                while alive > 0 and i < N:
+                    c = P[m, k, PK_SCAN + 2 * i]
+                    dd = P[m, k, PK_SCAN + 2 * i + 1]
+                    alive = 0
+                    for l in range(nt):
+                        d = xt[i, l] - c
+                        ql = q[l] + d * d * dd
+                        q[l] = ql
+                        alive += ql <= qcut
+                    i += 1
+                if alive == 0:
+                    continue
+                # the samples this RF contributes to (ascending), their activations
+                nl = 0
+                for l in range(nt):
+                    ql = q[l]
+                    if ql <= qcut:
+                        if kern == 0:
+                            w = math.exp(-0.5 * ql)
+                        else:
+                            u = 1.0 - 0.25 * ql
+                            w = u * u if u > 0.0 else 0.0
+                        if w > cutoff:
+                            lane[nl] = l
+                            wl[nl] = w
+                            nl += 1
+                if nl == 0:
+                    continue
+                # the local model for those samples (``_packed_sum``'s operations)
+                nR = int(P[m, k, b + PK_NR])
+                for i in range(N):
+                    mx = P[m, k, b + PK_MEANX + i]
+                    for j in range(nl):
+                        tmp[i, j] = xt[i, lane[j]] - mx
+                beta0 = P[m, k, b + PK_BETA0]
+                for j in range(nl):
+                    yp[j] = beta0
+                    sg[j] = 0.0
+                o = b + PK_MEANX + N
+                for r in range(nR):
+                    for j in range(nl):
+                        s[j] = 0.0
+                    for i in range(N):
+                        u = P[m, k, o + i]
+                        for j in range(nl):
+                            s[j] += u * tmp[i, j]
+                    if r < nR - 1:
+                        for i in range(N):
+                            p = P[m, k, o + N + i]
+                            for j in range(nl):
+                                tmp[i, j] -= p * s[j]
+                    beta = P[m, k, o + 2 * N]
+                    for j in range(nl):
+                        yp[j] += s[j] * beta
+                    if want_conf:
+                        ss2 = P[m, k, o + 2 * N + 1]
+                        for j in range(nl):
+                            sg[j] += s[j] * s[j] / ss2
+                    o += 2 * N + 2
+                sig0 = P[m, k, b + PK_SIG]
+                for j in range(nl):
+                    l = lane[j]
+                    w = wl[j]
+                    if want_conf:
+                        sig = sig0 * (1.0 + w * sg[j])
+                        sum_wyy[l] += w * yp[j] * yp[j]
+                        sum_conf[l] += w * sig
+                    sum_wy[l] += w * yp[j]
+                    sum_w[l] += w
+            for l in range(nt):
+                sw = sum_w[l]
+                if sw > 0.0:
+                    yv = sum_wy[l] / sw
+                    conf = math.sqrt(abs(sum_conf[l] + sum_wyy[l] - sum_wy[l] * yv)) / sw
+                else:
+                    yv = 0.0
+                    conf = 1e20
+                Y[t0 + l, m] = yv * norm_out[m]
+                if want_conf:
+                    Cf[t0 + l, m] = conf * norm_out[m]
+    return -1

@@ -309,7 +309,9 @@ class LWPR:
         self._pargs = (self._V, self._PR, self._A, self._Q, self._G, self._S, self._I, self._nrf,
                        self._norm_in, self._norm_out, self._qcut(kid), float(self.cutoff),
                        bool(self._diag), kid)
-        self._pack = None
+        # the prediction pack, built on first use (``_packed_args``) into this slot, so that
+        # predicting leaves the estimator's attributes as they were
+        self._pack = [None]
 
     def _packed_args(self):
         """The arguments of ``_kernels.predict_one_packed_into`` (P, A, nrf, norm_in,
@@ -321,12 +323,12 @@ class LWPR:
             return None
         if self._pcut != self.cutoff:
             self._finish()
-        if self._pack is None:
+        if self._pack[0] is None:
             V, PR, A, Q, G, S, I, nrf, norm_in, norm_out, qcut, cutoff, _, kid = self._pargs
             P = np.zeros((V.shape[0], V.shape[1], K.pack_width(V.shape[3], Q.shape[2])))
             K.pack_prediction(V, PR, A, Q, S, I, nrf, P)
-            self._pack = (P, A, nrf, norm_in, norm_out, qcut, cutoff, kid)
-        return self._pack
+            self._pack[0] = (P, A, nrf, norm_in, norm_out, qcut, cutoff, kid)
+        return self._pack[0]
 
     def _is_fitted(self):
         return hasattr(self, "_pargs")
@@ -338,7 +340,9 @@ class LWPR:
                 "'partial_fit' with appropriate arguments before using this estimator.")
 
     # ------------------------------------------------------------------ input checks
-    def _check_X(self, X, allow_1d=False):
+    def _check_X(self, X, allow_1d=False, finite=True):
+        """X as a C-contiguous float64 2-D array (and whether it was one 1-D sample); NaN
+        or infinity raises unless ``finite`` is False (the caller's kernel checks it)."""
         X = _as_float_array(X, "X")
         single = False
         if X.ndim == 1 and allow_1d and self._is_fitted() \
@@ -355,7 +359,8 @@ class LWPR:
         if X.shape[1] < 1:
             raise ValueError(f"Found array with 0 feature(s) (shape={X.shape}) while a "
                              "minimum of 1 is required.")
-        _check_finite(X, "X")
+        if finite:
+            _check_finite(X, "X")
         return X, single
 
     def _check_Xy(self, X, Y):
@@ -541,17 +546,24 @@ class LWPR:
         LWPR confidence bound, same shape, in output units (1e20*norm_out where no
         RF is active)."""
         self._check_fitted()
-        X, single = self._check_X(X, allow_1d=True)
+        X, single = self._check_X(X, allow_1d=True, finite=False)
         self._check_nfeatures(X)
         if self._pcut != self.cutoff:
             self._finish()
         n = X.shape[0]
         M = self.n_outputs_
         Y = np.empty((n, M))
-        Cf = np.empty((n, M))
-        a = self._pargs
-        K.predict_batch(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], X, a[8], a[9],
-                        a[10], a[11], a[12], a[13], bool(return_conf), Y, Cf)
+        packed = self._packed_args()
+        if packed is not None:
+            Cf = np.empty((n, M)) if return_conf else Y  # Cf is not written without conf
+            if K.predict_batch_packed(*packed, X, bool(return_conf), Y, Cf) >= 0:
+                _check_finite(X, "X")  # the kernel found NaN or infinity: raises
+        else:
+            Cf = np.empty((n, M))
+            _check_finite(X, "X")
+            a = self._pargs
+            K.predict_batch(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], X, a[8], a[9],
+                            a[10], a[11], a[12], a[13], bool(return_conf), Y, Cf)
         if single:
             Y, Cf = Y[0], Cf[0]
         if self._y1d:
