@@ -1106,7 +1106,7 @@ def predict_one_packed_into(P, A, nrf, norm_in, norm_out, qcut, cutoff, kern, x,
 
 
 # ---- batch prediction from the pack -----------------------------------------------------
-TILE = 32
+TILE = 64
 """Samples predicted together by ``predict_batch_packed`` (the lanes of its loops)."""
 
 
