@@ -56,6 +56,28 @@ def _as_float_array(A, name):
     return np.ascontiguousarray(a, dtype=np.float64)
 
 
+def _frozen(v):
+    """An exact stand-in for a parameter value that is not an immutable scalar (equal only
+    for the same type and the same numbers, bit for bit), or None for a value that has
+    none."""
+    try:
+        a = np.asarray(v)
+    except Exception:
+        return None
+    if a.dtype.kind not in "biuf":
+        return None
+    return (type(v), a.dtype.str, a.shape, a.tobytes())
+
+
+_IMMUTABLE = (bool, int, float, str, type(None))
+
+
+# the parameters ``LWPR._config`` reads
+_CONFIG_PARAMS = ("kernel", "w_gen", "w_prune", "meta_rate", "penalty", "init_lambda",
+                  "final_lambda", "tau_lambda", "init_S2", "add_threshold", "cutoff",
+                  "diag_only", "init_D", "init_alpha", "update_D", "meta")
+
+
 def _vector(value, n, name, positive=True):
     """None -> ones(n); scalar -> full(n); 1-D of length n -> itself."""
     if value is None:
@@ -162,7 +184,22 @@ class LWPR:
 
     # ------------------------------------------------------------------ config
     def _config(self, N, M):
-        """Validate the parameters and turn them into kernel inputs."""
+        """Validate the parameters and turn them into kernel inputs. The same dict again,
+        without the work, while N, M and the parameters it reads are the same objects
+        (immutable scalars) or hold the same numbers (arrays); the kernels do not write
+        its arrays."""
+        vals = [getattr(self, name) for name in _CONFIG_PARAMS]
+        c = getattr(self, "_config_cache", None)
+        if c is not None and c[0] == (N, M) and all(
+                v is w if isinstance(v, _IMMUTABLE) else (f is not None and _frozen(v) == f)
+                for v, w, f in zip(vals, c[1], c[2])):
+            return c[3]
+        cfg = self._make_config(N, M)
+        frozen = [None if isinstance(v, _IMMUTABLE) else _frozen(v) for v in vals]
+        self._config_cache = ((N, M), vals, frozen, cfg)
+        return cfg
+
+    def _make_config(self, N, M):
         kern = str(self.kernel).lower()
         if kern not in ("gaussian", "bisquare"):
             raise ValueError("kernel must be 'gaussian' or 'bisquare'")
@@ -270,6 +307,8 @@ class LWPR:
         if self._nrf[m] >= self._V.shape[1]:
             self._grow()
             grew = True
+        if self._Q.shape[2] >= N:  # room for every projection already
+            return grew
         nr = self._I[m, :self._nrf[m], K.NREG]
         while nr.size and nr.max() >= self._Q.shape[2] and self._Q.shape[2] < N:
             self._grow_r()
