@@ -594,3 +594,105 @@ def test_activation_is_the_largest_trustworthy_field_weight(diag_only):
     _, conf = m.predict(Q[-1], return_conf=True)
     assert np.atleast_1d(conf)[0] >= 1e19  # ... and the prediction says so
     assert m.activation(Q[0]).shape == (1,)
+
+
+# ----------------------------------------------------------------------------- batch prediction
+def _path(t):
+    return np.c_[np.sin(t), np.cos(0.7 * t), np.sin(1.3 * t + 1), np.cos(0.4 * t), np.sin(0.9 * t)]
+
+
+@pytest.fixture(scope="module")
+def many_rf_data():
+    """A 5-D input along a path and around it, 3 outputs, and queries: along the path
+    (tiles of neighbours), shuffled, around it and far from the data."""
+    rng = np.random.default_rng(21)
+    path = _path(np.linspace(0.0, 60.0, 5000))
+    X = np.vstack([path + 0.05 * rng.normal(size=path.shape), rng.uniform(-1, 1, (1500, 5))])
+    Y = np.c_[np.sin(2 * X[:, 0]) * X[:, 1], X[:, 2] ** 2 - X[:, 3], np.cos(X[:, 4] + X[:, 0])]
+    near = _path(np.linspace(3.0, 50.0, 700))
+    Q = np.vstack([near, rng.permutation(near)[:300], rng.uniform(-1.2, 1.2, (300, 5)),
+                   rng.uniform(-30, 30, (7, 5))])
+    return X, Y, Q
+
+
+def _assert_batch_is_predict_one(m, Q):
+    """predict(Q) with and without confidence against predict_one row by row, bit for bit;
+    returns the confidences."""
+    Y, C = m.predict(Q, return_conf=True)
+    assert m.predict(Q).tobytes() == Y.tobytes()
+    for i, x in enumerate(Q):
+        y1, c1 = m.predict_one(x)
+        assert y1.tobytes() == Y[i].tobytes() and c1.tobytes() == C[i].tobytes(), i
+    return C
+
+
+@pytest.mark.parametrize("kernel", ["gaussian", "bisquare"])
+def test_batch_predict_equals_predict_one_bit_for_bit(many_rf_data, kernel):
+    """predict (the batch kernel: tiles of samples, each RF applied across a tile) gives
+    predict_one's numbers (one sample at a time: another scan over other arrays) element by
+    element, bit for bit, with and without confidence, on a model with hundreds of RFs per
+    output (trusted and not, some predicting without their last projection, 2 to 4
+    projections with the Gaussian kernel); also for batches that end in a partial tile,
+    and at another cutoff."""
+    from drake_tactile.lwpr import _kernels as K
+    X, Y, Q = many_rf_data
+    m = LWPR(init_D=10.0, kernel=kernel, n_epochs=3, random_state=2).fit(X, Y)
+    nrf = m._nrf
+    assert nrf.min() > 200
+    used = np.arange(m._I.shape[1])[None, :] < nrf[:, None]
+    R = m._I[..., K.NREG][used]
+    immature = np.take_along_axis(m._PR[..., K.NDATA], m._I[..., K.NREG, None] - 1, 2)[..., 0][used] <= 2.0 * 5
+    trusted = m._I[..., K.TRUST][used] != 0
+    assert immature.any() and not immature.all() and trusted.any() and not trusted.all()
+    if kernel == "gaussian":
+        assert R.min() == 2 and R.max() >= 3
+    C = _assert_batch_is_predict_one(m, Q)
+    active = C < 1e19
+    assert active[:700].all() and 0.5 < active.mean() < 1.0
+    for n in (2 * K.TILE + 3, K.TILE, 1):
+        _assert_batch_is_predict_one(m, Q[-n:])
+    m.cutoff = 0.2
+    C2 = _assert_batch_is_predict_one(m, Q[:400])
+    assert not np.array_equal(C2, C[:400])
+
+
+def test_batch_predict_validates_the_whole_batch_first(many_rf_data):
+    """A NaN or an infinity anywhere in X (here in the last sample of a multi-tile batch)
+    raises numpy's message before anything is predicted; the kernel reports the first one."""
+    from drake_tactile.lwpr import _kernels as K
+    X, Y, Q = many_rf_data
+    m = LWPR(init_D=10.0, n_epochs=1, random_state=2).fit(X[:2000], Y[:2000])
+    before = state(m)
+    for bad, what in ((np.nan, "NaN"), (np.inf, "infinity"), (-np.inf, "infinity")):
+        Xb = Q[:3 * K.TILE + 1].copy()
+        Xb[-1, 4] = bad
+        for conf in (False, True):
+            with pytest.raises(ValueError, match=f"Input X contains {what}"):
+                m.predict(Xb, return_conf=conf)
+        assert K.first_nonfinite(Xb) == Xb.size - 1
+        Xb[2, 1] = np.nan
+        assert K.first_nonfinite(Xb) == 2 * 5 + 1
+    assert K.first_nonfinite(Q) == -1
+    assert same_state(state(m), before)
+
+
+def test_changed_parameters_take_effect_between_partial_fits(many_rf_data):
+    """The parameters partial_fit turns into kernel inputs are read again when they change,
+    also an init_D array changed in place: the fit equals one given the new value anew."""
+    X, Y, _ = many_rf_data
+    D = np.full(5, 40.0)
+    a = LWPR(init_D=D, w_gen=0.2).partial_fit(X[:1500], Y[:1500])
+    b = LWPR(init_D=D.copy(), w_gen=0.2).partial_fit(X[:1500], Y[:1500])
+    D[:] = 10.0
+    a.w_gen = 0.3
+    a.partial_fit(X[1500:3000], Y[1500:3000])
+    b.set_params(init_D=np.full(5, 10.0), w_gen=0.3)
+    b._config_cache = None  # b computes its inputs from scratch
+    b.partial_fit(X[1500:3000], Y[1500:3000])
+    assert a.to_bytes() == b.to_bytes()
+    c = LWPR(init_D=np.full(5, 40.0), w_gen=0.2).partial_fit(X[:1500], Y[:1500])
+    c.partial_fit(X[1500:3000], Y[1500:3000])
+    assert not np.array_equal(c.n_receptive_fields_, a.n_receptive_fields_)
+    a.w_gen = -1.0
+    with pytest.raises(ValueError, match="w_gen"):
+        a.partial_fit(X[:10], Y[:10])
