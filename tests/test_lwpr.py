@@ -687,7 +687,6 @@ def test_changed_parameters_take_effect_between_partial_fits(many_rf_data):
     a.w_gen = 0.3
     a.partial_fit(X[1500:3000], Y[1500:3000])
     b.set_params(init_D=np.full(5, 10.0), w_gen=0.3)
-    b._config_cache = None  # b computes its inputs from scratch
     b.partial_fit(X[1500:3000], Y[1500:3000])
     assert a.to_bytes() == b.to_bytes()
     c = LWPR(init_D=np.full(5, 40.0), w_gen=0.2).partial_fit(X[:1500], Y[:1500])
