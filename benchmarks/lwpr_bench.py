@@ -30,7 +30,8 @@ Data sets (LWPR_SPEC.md §7, generated here with numpy):
   normalised volume, hence ~2.2x the reference's RFs at the same settings.
 
 Reported: nMSE per output, #RFs, training samples/s (all outputs; passes x
-n_train / time), predictions/s with and without confidence (batch ``predict``),
+n_train / time; and with one sample a partial_fit call, the first 2000 samples
+into a fresh model: the per-call cost), predictions/s with and without confidence (batch ``predict``),
 single-sample latency of ``predict_one`` and of ``predict(x, return_conf=True)``
 in µs, model size.  The LAST stdout line is one JSON object.
 
@@ -313,6 +314,13 @@ def run(preset, split="interleaved", n_train=None, passes=None, seed=0, n_latenc
         model.partial_fit(Xs, Ys)
         t_train += time.perf_counter() - t0
     n_upd = passes * X.shape[0]
+    # the per-call cost: a fresh model given one sample a call (an online learner's use)
+    n_one = min(2000, X.shape[0])
+    one = LWPR(**params)
+    t0 = time.perf_counter()
+    for i in range(n_one):
+        one.partial_fit(X[i:i + 1], Y[i:i + 1])
+    t_one = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     P = model.predict(Xt)
@@ -349,6 +357,7 @@ def run(preset, split="interleaved", n_train=None, passes=None, seed=0, n_latenc
         n_rfs=[int(v) for v in model.n_receptive_fields_],
         n_rfs_total=int(model.n_receptive_fields_.sum()),
         train_samples_per_s=round(n_upd / t_train, 1),
+        train_one_per_call_samples_per_s=round(n_one / t_one, 1),
         pred_per_s=round(Xt.shape[0] / t_pred, 1),
         pred_conf_per_s=round(Xt.shape[0] / t_conf, 1),
         predict_one_us_median=round(float(np.median(lat1)) * 1e6, 2),
@@ -399,6 +408,7 @@ def main(argv=None):
     print(f"nMSE per output     : {res['nmse']}  (mean {res['nmse_mean']})")
     print(f"#RFs per output     : {res['n_rfs']}  (total {res['n_rfs_total']})")
     print(f"train samples/s     : {res['train_samples_per_s']:.0f}")
+    print(f"  one sample a call : {res['train_one_per_call_samples_per_s']:.0f}")
     print(f"pred/s (no conf)    : {res['pred_per_s']:.0f}")
     print(f"pred/s (with conf)  : {res['pred_conf_per_s']:.0f}")
     print(f"predict_one latency : {res['predict_one_us_median']} us median, "
