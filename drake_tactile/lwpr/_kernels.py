@@ -1108,6 +1108,9 @@ def predict_one_packed_into(P, A, nrf, norm_in, norm_out, qcut, cutoff, kern, x,
 # ---- batch prediction from the pack -----------------------------------------------------
 TILE = 64
 """Samples predicted together by ``predict_batch_packed`` (the lanes of its loops)."""
+TILE_MIN = 8
+"""Fewer samples than this (a short batch, the end of a long one) are predicted one by one:
+visiting every RF once per tile costs more than scanning for each sample's candidates."""
 
 
 @njit(cache=True)
@@ -1124,9 +1127,9 @@ def first_nonfinite(X):
 @njit(cache=True)
 def predict_batch_packed(P, A, nrf, norm_in, norm_out, qcut, cutoff, kern, X, want_conf, Y, Cf):
     """Predictions Y and (if ``want_conf``) confidences Cf (n, M) in output units of the raw
-    samples X (n, N) from the prediction pack (``LWPR._packed_args()``; ``A`` is not read,
-    the pack holds the scan's numbers): for every sample the numbers of
-    ``predict_one_packed_into`` bit for bit (Cf is left unspecified without ``want_conf``).
+    samples X (n, N) from the prediction pack (``LWPR._packed_args()``): for every sample
+    the numbers of ``predict_one_packed_into`` bit for bit (Cf is left unspecified without
+    ``want_conf``).
 
     Returns -1, or the flat index of the first NaN or infinity in X (then nothing is
     predicted): the batch is validated once, up front.
@@ -1137,7 +1140,9 @@ def predict_batch_packed(P, A, nrf, norm_in, norm_out, qcut, cutoff, kern, X, wa
     path, so the same results. An RF's q is summed over dimensions 0..N-1 for every sample
     of the tile and dropped for the tile as soon as no sample's partial sum is <= qcut
     (the terms are >= 0, see ``_candidate_q``); the samples it activates above the cutoff
-    are then gathered so that its local model runs over those alone."""
+    are then gathered so that its local model runs over those alone. A tile of fewer than
+    TILE_MIN samples is predicted sample by sample instead (``_candidate_q`` on ``A``, then
+    ``_packed_sum`` on the pack)."""
     bad = first_nonfinite(X)
     if bad >= 0:
         return bad
@@ -1156,8 +1161,23 @@ def predict_batch_packed(P, A, nrf, norm_in, norm_out, qcut, cutoff, kern, X, wa
     sum_wy = np.empty(TILE)
     sum_wyy = np.empty(TILE)
     sum_conf = np.empty(TILE)
+    xn = np.empty(N)
+    xtmp = np.empty(N)
+    qbuf = np.empty(P.shape[1])
+    cbuf = np.empty(P.shape[1], dtype=np.int64)
     for t0 in range(0, n, TILE):
         nt = min(TILE, n - t0)
+        if nt < TILE_MIN:
+            for t in range(t0, t0 + nt):
+                for i in range(N):
+                    xn[i] = X[t, i] / norm_in[i]
+                for m in range(M):
+                    nc = _candidate_q(A, m, nrf[m], xn, qcut, qbuf, cbuf)
+                    yv, cv = _packed_sum(P, m, xn, qcut, cutoff, kern, xtmp, qbuf, cbuf, nc)
+                    Y[t, m] = yv * norm_out[m]
+                    if want_conf:
+                        Cf[t, m] = cv * norm_out[m]
+            continue
         for i in range(N):
             for l in range(nt):
                 xt[i, l] = X[t0 + l, i] / norm_in[i]
