@@ -40,7 +40,7 @@ import numpy as np
 from numba import njit
 
 from drake_tactile.lwpr import LWPR
-from drake_tactile.lwpr._kernels import predict_one_packed_into
+from drake_tactile.lwpr.predictor import pack_capacity, predict_one_packed_into
 
 
 @njit(cache=True)
@@ -55,7 +55,7 @@ def _sizes_ok(p, x, out, xn, tmp, qbuf, cbuf):
 def pair_components_into(p1, p2, x, m1, m2, out, xn, tmp, qbuf, cbuf):
     """(g, h, c1, c2) at x into rows 0-3 of ``out`` ((6, n_out); rows 4, 5 receive the two
     predictions y1, y2) from two LWPRs' prediction packs ``p1``, ``p2``
-    (``LWPR._packed_args()``, trained at m1 and m2): the operations of
+    (``LWPR.prediction_pack()``, trained at m1 and m2): the operations of
     :meth:`LinearInMassModel.components`, so the same numbers bit for bit. xn, tmp (n_in),
     qbuf (float64) and cbuf (int64, both >= either model's RF capacity) are work space. Returns False (``out``
     unspecified) if x holds NaN or infinity, or if a size does not match (x against the
@@ -166,7 +166,7 @@ class LinearInMassModel:
         Read again after any further training (the packs are rebuilt then)."""
         if not (isinstance(self.reg1, LWPR) and isinstance(self.reg2, LWPR)):
             return None
-        p1, p2 = self.reg1._packed_args(), self.reg2._packed_args()
+        p1, p2 = self.reg1.prediction_pack(), self.reg2.prediction_pack()
         if p1 is None or p2 is None:
             return None
         return p1, p2, self.m1, self.m2
@@ -174,7 +174,9 @@ class LinearInMassModel:
     def work_buffers(self):
         """Fresh work space for :func:`pair_components_into`: (out (7, n_out) (rows 0-5 as
         that function fills them, row 6 free for the caller), xn, tmp (n_in), qbuf, cbuf)."""
-        cap = max(int(self.reg1._V.shape[1]), int(self.reg2._V.shape[1]))
+        packs = [p for p in (self.reg1.prediction_pack(), self.reg2.prediction_pack()) if p is not None] \
+            if isinstance(self.reg1, LWPR) and isinstance(self.reg2, LWPR) else []
+        cap = max([pack_capacity(p) for p in packs], default=0)
         return (np.zeros((7, self.n_out)), np.zeros(self.n_in), np.zeros(self.n_in), np.zeros(cap),
                 np.zeros(cap, dtype=np.int64))
 

@@ -49,7 +49,7 @@ def test_near_set_prediction_is_predict_one_bit_for_bit():
     # predictions must stay predict_one's at every radius, across rebuilds and retraining,
     # and the set must be a real subset (else the bound degenerated to the full scan).
     from drake_tactile.lwpr import LWPR
-    from drake_tactile.lwpr._kernels import near_bounds, predict_one_near_into
+    from drake_tactile.lwpr._packed import near_bounds, predict_one_near_into
 
     rng = np.random.default_rng(8)
     X = rng.uniform(-1.0, 1.0, size=(3000, 4))
@@ -57,7 +57,7 @@ def test_near_set_prediction_is_predict_one_bit_for_bit():
     reg = LWPR(init_D=60.0, n_epochs=1, random_state=2).fit(X[:2000], Y[:2000])
     Z = _walk(rng, 600, 4, 0.01, [200, 400])
     for radius in (0.0, 0.01, 0.05, 0.3):
-        P, A, nrf = reg._packed_args()[:3]
+        P, A, nrf = reg.prediction_pack()[:3]
         sdmax = np.zeros(P.shape[:2])
         near_bounds(A, nrf, sdmax)
         anchor, cand, ncand = np.zeros(5), np.zeros(P.shape[:2], dtype=np.int64), np.zeros(2, dtype=np.int64)
@@ -65,7 +65,7 @@ def test_near_set_prediction_is_predict_one_bit_for_bit():
         work = (np.zeros(4), np.zeros(4), np.zeros(P.shape[1]), np.zeros(P.shape[1], dtype=np.int64))
         smallest = np.inf
         for z in Z:
-            assert predict_one_near_into(*reg._packed_args(), z, y, c, *work, sdmax, radius, anchor, cand, ncand)
+            assert predict_one_near_into(*reg.prediction_pack(), z, y, c, *work, sdmax, radius, anchor, cand, ncand)
             y_ref, c_ref = reg.predict_one(z)
             assert np.array_equal(y, y_ref) and np.array_equal(c, c_ref)
             smallest = min(smallest, (ncand / nrf).max())

@@ -12,7 +12,9 @@ import pytest
 
 from drake_tactile.linear_in_mass import LinearInMassModel, pair_components_into
 from drake_tactile.lwpr import LWPR
-from drake_tactile.lwpr._kernels import NDATA, NREG, predict_one_into, predict_one_packed_into
+from drake_tactile.lwpr._layout import NDATA, NREG
+from drake_tactile.lwpr._predict import predict_one_into
+from drake_tactile.lwpr.predictor import predict_one_packed_into
 from drake_tactile.systems.direct_map import DirectMap
 from drake_tactile.systems.kalman import KalmanMassEstimator, kalman_mass_update, lwpr_kalman_update
 
@@ -53,7 +55,7 @@ def test_predict_one_into_equals_predict_one(model):
 
 
 def _packed(reg, x):
-    P = reg._packed_args()
+    P = reg.prediction_pack()
     M, N = P[2].size, x.size
     y, cf = np.empty(M), np.empty(M)
     ok = predict_one_packed_into(*P, x, y, cf, np.empty(N), np.empty(N), np.empty(P[0].shape[1]),
@@ -201,7 +203,7 @@ def _reference_predict(reg, x):
     """The prediction of LWPR_SPEC section 5 in plain Python floats, scanning every RF
     (the same IEEE operations in the same order as the compiled kernel)."""
     V, PR, A, Q, G, S, I, nrf, norm_in, norm_out, qcut, cutoff, diag, kern = reg._pargs
-    from drake_tactile.lwpr import _kernels as K
+    from drake_tactile.lwpr import _layout as K
     N = x.size
     xn = [float(x[i]) / float(norm_in[i]) for i in range(N)]
     ys, cs = [], []

@@ -141,3 +141,20 @@ def test_direct_map_fitted_with_a_helper_is_the_single_process_fit(tmp_path, mon
     finally:
         for p in (path, path.with_suffix(".json")):
             p.unlink(missing_ok=True)
+
+
+def test_lwpr_params_are_lwpr_parameters():
+    # Every LwprParams field reaches LWPR under its own name (make_lwpr passes them as
+    # keywords), except the per-input widths it folds into init_D and the seed.
+    import dataclasses
+
+    from drake_tactile.lwpr import LWPR
+
+    fields = {f.name for f in dataclasses.fields(LwprParams)}
+    lwpr = set(LWPR().get_params())
+    assert fields - {"init_D_acc", "init_D_sensor", "seed"} <= lwpr
+    assert {"init_D_acc", "init_D_sensor", "seed"} & lwpr == set()
+    X = np.random.default_rng(0).uniform(size=(50, 14))
+    m = make_lwpr(LwprParams(init_D=7.0, init_D_acc=3.0, init_D_sensor=2.0, w_gen=0.3, seed=5), X, X[:, :3])
+    assert m.w_gen == 0.3 and m.random_state == 5
+    assert np.array_equal(m.init_D, [7.0] * 6 + [3.0] * 3 + [2.0] * 5)

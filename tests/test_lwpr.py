@@ -634,7 +634,7 @@ def test_batch_predict_equals_predict_one_bit_for_bit(many_rf_data, kernel):
     output (trusted and not, some predicting without their last projection, 2 to 4
     projections with the Gaussian kernel); also for batches that end in a partial tile,
     and at another cutoff."""
-    from drake_tactile.lwpr import _kernels as K
+    from drake_tactile.lwpr import _packed as K
     X, Y, Q = many_rf_data
     m = LWPR(init_D=10.0, kernel=kernel, n_epochs=3, random_state=2).fit(X, Y)
     nrf = m._nrf
@@ -659,7 +659,7 @@ def test_batch_predict_equals_predict_one_bit_for_bit(many_rf_data, kernel):
 def test_batch_predict_validates_the_whole_batch_first(many_rf_data):
     """A NaN or an infinity anywhere in X (here in the last sample of a multi-tile batch)
     raises numpy's message before anything is predicted; the kernel reports the first one."""
-    from drake_tactile.lwpr import _kernels as K
+    from drake_tactile.lwpr import _packed as K
     X, Y, Q = many_rf_data
     m = LWPR(init_D=10.0, n_epochs=1, random_state=2).fit(X[:2000], Y[:2000])
     before = state(m)

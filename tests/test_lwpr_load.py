@@ -24,7 +24,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from drake_tactile.lwpr import LWPR  # noqa: E402
-from drake_tactile.lwpr import _kernels as K  # noqa: E402
+from drake_tactile.lwpr import _layout as K  # noqa: E402
 
 
 # ----------------------------------------------------------------------------- models

@@ -11,7 +11,10 @@ from drake_tactile.config.check import NONNEGATIVE, POSITIVE, ConfigError, Rule
 class LwprParams:
     """LWPR hyper-parameters of one map (names as in drake_tactile.lwpr.LWPR; see
     shared LWPR_SPEC.md for their meaning). ``norm_in``/``norm_out`` are taken from the
-    training data's ranges (the LWPR doc's advice) unless given."""
+    training data's ranges (the LWPR doc's advice) unless given. The defaults are this
+    project's maps' settings (docs/defaults.md), not the library's reference defaults;
+    every field but ``init_D_acc``, ``init_D_sensor`` and ``seed`` (LWPR's
+    ``random_state``) is passed to LWPR under its own name (tests/test_learning.py)."""
     RULES: ClassVar[dict] = {
         "init_D": POSITIVE, "init_D_acc": Rule(low=0.0, open=True, sentinel=-1.0),
         "init_D_sensor": Rule(low=0.0, open=True, sentinel=-1.0), "init_alpha": POSITIVE,

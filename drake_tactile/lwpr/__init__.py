@@ -24,11 +24,13 @@ API::
     m.fit(X, Y); m.partial_fit(X, Y)
     Y = m.predict(X); Y, conf = m.predict(X, return_conf=True)
     y, conf = m.predict_one(x)           # fast path, 1-D in / 1-D out
+    p = m.predictor(near_radius=0.05)    # control loops: p.predict_into(x, y, conf) -> bool
     Yp = m.update(X, Y)                  # partial_fit + per-sample update predictions
     Y, J = m.predict_J(X)                # Jacobians dY/dX, shape (n, M, N)
     m.n_receptive_fields_; m.get_rf(output, k); m.model_nbytes()
     m.save(path); LWPR.load(path)        # npz (no pickle), bit-identical
 """
 from .model import LWPR, NotFittedError
+from .predictor import Predictor
 
-__all__ = ["LWPR", "NotFittedError"]
+__all__ = ["LWPR", "NotFittedError", "Predictor"]

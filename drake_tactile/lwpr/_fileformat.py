@@ -47,7 +47,7 @@ import zlib
 
 import numpy as np
 
-from . import _kernels as K
+from . import _layout as K
 
 FORMAT = "drake_tactile.lwpr/1"
 

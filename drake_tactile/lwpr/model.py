@@ -11,7 +11,8 @@ import tempfile
 import numpy as np
 
 from . import _fileformat
-from . import _kernels as K
+from . import _layout as K
+from . import _packed, _predict, _train
 
 __all__ = ["LWPR", "NotFittedError"]
 
@@ -348,24 +349,33 @@ class LWPR:
         self._pargs = (self._V, self._PR, self._A, self._Q, self._G, self._S, self._I, self._nrf,
                        self._norm_in, self._norm_out, self._qcut(kid), float(self.cutoff),
                        bool(self._diag), kid)
-        # the prediction pack, built on first use (``_packed_args``) into this slot, so that
+        # the prediction pack, built on first use (``prediction_pack``) into this slot, so that
         # predicting leaves the estimator's attributes as they were
         self._pack = [None]
 
-    def _packed_args(self):
-        """The arguments of ``_kernels.predict_one_packed_into`` (P, A, nrf, norm_in,
-        norm_out, qcut, cutoff, kern), P the prediction pack (one contiguous row of numbers
-        per RF, built on first use after each training call); None for a full metric or an
-        unfitted model. The control loop's prediction: ``predict_one``'s numbers bit for bit
-        from about half the memory."""
+    def predictor(self, near_radius: float = 0.0):
+        """A :class:`~drake_tactile.lwpr.predictor.Predictor` on this model: single-sample
+        prediction into the caller's arrays, ``predict_one``'s numbers bit for bit; with
+        ``near_radius`` > 0 only the receptive fields near the last query are tested."""
+        from .predictor import Predictor
+
+        return Predictor(self, near_radius)
+
+    def prediction_pack(self):
+        """The prediction pack as the argument tuple of the compiled kernels
+        ``predictor.predict_one_packed_into`` and ``predict_one_near_into``: (P, A, nrf,
+        norm_in, norm_out, qcut, cutoff, kern), P one contiguous row of numbers per RF
+        (built on first use after each training call, then shared until the next). None for
+        a full metric or an unfitted model. ``predict_one``'s numbers bit for bit from about
+        half the memory."""
         if not self._is_fitted() or not self._diag:
             return None
         if self._pcut != self.cutoff:
             self._finish()
         if self._pack[0] is None:
             V, PR, A, Q, G, S, I, nrf, norm_in, norm_out, qcut, cutoff, _, kid = self._pargs
-            P = np.zeros((V.shape[0], V.shape[1], K.pack_width(V.shape[3], Q.shape[2])))
-            K.pack_prediction(V, PR, A, Q, S, I, nrf, P)
+            P = np.zeros((V.shape[0], V.shape[1], _packed.pack_width(V.shape[3], Q.shape[2])))
+            _packed.pack_prediction(V, PR, A, Q, S, I, nrf, P)
             self._pack[0] = (P, A, nrf, norm_in, norm_out, qcut, cutoff, kid)
         return self._pack[0]
 
@@ -430,13 +440,13 @@ class LWPR:
             yp = np.empty((Y.shape[1], n))
         Xn = np.ascontiguousarray(X / self._norm_in)
         Yn = Y / self._norm_out
-        self.n_data_ = int(K.update_input_stats(self.mean_x_, self.var_x_,
+        self.n_data_ = int(_train.update_input_stats(self.mean_x_, self.var_x_,
                                                 self.n_data_, X))
         for m in range(Y.shape[1]):
             yn = np.ascontiguousarray(Yn[:, m])
             start = 0
             while True:
-                start = K.train_output(self._V, self._PR, self._A, self._Q, self._G,
+                start = _train.train_output(self._V, self._PR, self._A, self._Q, self._G,
                                        self._S, self._I, self._nrf, m, Xn, yn, start,
                                        cfg["prm"], cfg["flg"], cfg["initV"],
                                        cfg["initG"], yp[m])
@@ -592,16 +602,16 @@ class LWPR:
         n = X.shape[0]
         M = self.n_outputs_
         Y = np.empty((n, M))
-        packed = self._packed_args()
+        packed = self.prediction_pack()
         if packed is not None:
             Cf = np.empty((n, M)) if return_conf else Y  # Cf is not written without conf
-            if K.predict_batch_packed(*packed, X, bool(return_conf), Y, Cf) >= 0:
+            if _packed.predict_batch_packed(*packed, X, bool(return_conf), Y, Cf) >= 0:
                 _check_finite(X, "X")  # the kernel found NaN or infinity: raises
         else:
             Cf = np.empty((n, M))
             _check_finite(X, "X")
             a = self._pargs
-            K.predict_batch(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], X, a[8], a[9],
+            _predict.predict_batch(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], X, a[8], a[9],
                             a[10], a[11], a[12], a[13], bool(return_conf), Y, Cf)
         if single:
             Y, Cf = Y[0], Cf[0]
@@ -621,7 +631,7 @@ class LWPR:
         Y = np.empty((n, M))
         J = np.empty((n, M, N))
         a = self._pargs
-        K.predict_jacobian(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], X, a[8], a[9],
+        _predict.predict_jacobian(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], X, a[8], a[9],
                            a[10], a[11], a[12], a[13], Y, J)
         if single:
             Y, J = Y[0], J[0]
@@ -678,7 +688,7 @@ class LWPR:
             self._check_fitted()
         if x.shape[0] != a[8].shape[0]:
             raise ValueError(f"x has {x.shape[0]} features, expected {a[8].shape[0]}")
-        return K.predict_one(*a, x)
+        return _predict.predict_one(*a, x)
 
     def score(self, X, y):
         """Coefficient of determination R^2 (uniform average over outputs)."""

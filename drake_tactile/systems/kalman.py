@@ -61,6 +61,7 @@ from numba import njit
 from pydrake.systems.framework import LeafSystem
 
 from drake_tactile.linear_in_mass import pair_components_into
+from drake_tactile.lwpr.predictor import pack_capacity
 
 
 from drake_tactile.config import KalmanConfig  # noqa: E402  (re-exported)
@@ -216,7 +217,7 @@ class KalmanMassEstimator(LeafSystem):
         if self._fused:
             p1, p2, m1, m2 = self._model.lwpr_pair()
             out, xn, tmp, qbuf, cbuf = self._work
-            if qbuf.shape[0] < max(p1[0].shape[1], p2[0].shape[1]):
+            if qbuf.shape[0] < max(pack_capacity(p1), pack_capacity(p2)):
                 self._work = out, xn, tmp, qbuf, cbuf = self._model.work_buffers()
             status, m_next, Q_next = lwpr_kalman_update(
                 p1, p2, self.x_port.Eval(context), y, m, Q, self._Omega, m1, m2, self._noise_var, out, xn, tmp,
