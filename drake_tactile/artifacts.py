@@ -191,6 +191,20 @@ def atomic_write_text(path, text: str, encoding: str = "utf-8") -> Path:
     return atomic_write_bytes(path, text.encode(encoding))
 
 
+def save_figure(fig, path, dpi: int = 120) -> Path:
+    """A matplotlib figure laid out tight and written to ``path`` atomically
+    (:func:`atomic_write`, the format from the suffix), then closed. Returns the path."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    try:
+        fig.tight_layout()
+        atomic_write(path, lambda f: fig.savefig(f, format=path.suffix.lstrip(".") or "png", dpi=dpi))
+    finally:
+        plt.close(fig)
+    return path
+
+
 def file_sha256(path) -> str:
     """Hex sha256 of a file's bytes."""
     h = hashlib.sha256()

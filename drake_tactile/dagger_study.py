@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_tactile.artifacts import atomic_write_text, git_commit, strict_json_dumps, versions
+from drake_tactile.artifacts import atomic_write_text, git_commit, save_figure, strict_json_dumps, versions
 from drake_tactile.config import ExperimentConfig, config_hash, dump_config
 from drake_tactile.cache import MODEL_DIR
 from drake_tactile.metrics import TAIL, mean_sd
@@ -262,7 +262,4 @@ def plot_study(json_path, png_path) -> Path:
                  + (f"; chosen on validation: {rec['rounds']}" if rec else ""), fontsize=9)
     ax.legend(fontsize=7)
     ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(png_path, dpi=120)
-    plt.close(fig)
-    return Path(png_path)
+    return save_figure(fig, png_path, dpi=120)

@@ -14,15 +14,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from drake_tactile.artifacts import save_figure  # noqa: E402
 from drake_tactile.strategies import REGISTRY  # noqa: E402
 from drake_tactile.tasks import task_info  # noqa: E402
 
 
 def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120)
 
 
 def _trace(out_dir: Path, strategy, trajectory, trial=0):

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_tactile.artifacts import save_figure
+
 
 def sensor_projection(s_by_mass: list[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
     """Projects each (N, 5) sensor record onto the first two principal components of all of
@@ -43,12 +45,7 @@ def plot_sensor_projection(paths, out) -> Path:
     ax.set_title(f"Sensor values along the figure-8 (size {traj}), by ball mass")
     ax.legend(frameon=False)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, dpi=130)
 
 
 def plot_loop_gain(data: dict, out, title: str = "") -> Path:
@@ -100,9 +97,4 @@ def plot_loop_gain(data: dict, out, title: str = "") -> Path:
     axes[-1].set_xlabel("t [s]")
     if title:
         axes[0].set_title(title, fontsize=9)
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, dpi=110)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_tactile.artifacts import atomic_write
+from drake_tactile.artifacts import atomic_write, save_figure
 from drake_tactile.metrics import mean_sd
 from drake_tactile.sweep_cells import Cell, load_cell
 
@@ -199,11 +199,7 @@ def plot_sweep(out_dir) -> list[Path]:
             if ys_all:
                 axes[0][-1].legend(fontsize=6, frameon=False)
             fig.suptitle(f"{metric} vs {key}", fontsize=10)
-            fig.tight_layout()
-            path = plot_dir / f"{metric}_vs_{key}.png"
-            fig.savefig(path, dpi=110)
-            plt.close(fig)
-            written.append(path)
+            written.append(save_figure(fig, plot_dir / f"{metric}_vs_{key}.png", dpi=110))
     return written
 
 
@@ -267,12 +263,7 @@ def plot_study(panels, path, *, title: str = "") -> Path:
             row[0].legend(fontsize=6, frameon=False)
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def short_label(v) -> str:

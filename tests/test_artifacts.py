@@ -155,3 +155,28 @@ def test_bad_paths(tmp_path):
             out.file("../escape.txt")
     with pytest.raises(RuntimeError, match="not open"):
         out.file("late.txt")
+
+
+def test_save_figure_writes_atomically_and_closes(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from drake_tactile.artifacts import save_figure
+
+    fig, ax = plt.subplots(figsize=(2, 1))
+    ax.plot([0, 1], [0, 1])
+    out = save_figure(fig, tmp_path / "sub" / "f.png", dpi=50)
+    assert out == tmp_path / "sub" / "f.png"
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert plt.imread(out).shape[:2] == (50, 100)       # 2 x 1 in at 50 dpi
+    assert not plt.fignum_exists(fig.number)
+    assert sorted(p.name for p in out.parent.iterdir()) == ["f.png"]  # no temporary left
+    before = out.read_bytes()
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, float("nan")])
+    with pytest.raises(ValueError):
+        save_figure(fig, out.with_suffix(".nosuchformat"))
+    assert out.read_bytes() == before and sorted(p.name for p in out.parent.iterdir()) == ["f.png"]
+    assert not plt.fignum_exists(fig.number)
