@@ -4,7 +4,7 @@
 the config resolved (drake_tactile/resolve.py), the maps prepared (models.py), the test
 trials (trials.py) run on the run's process pool (pool.py), one (strategy, trajectory)
 group at a time, and everything written into a results folder that is complete
-or absent (artifacts.ResultsFolder): metrics.json, config.yaml, every trial's traces, the
+or absent (results_folder.ResultsFolder): metrics.json, config.yaml, every trial's traces, the
 figures drawn from them, diagrams, claims and an index page.
 """
 
@@ -12,7 +12,8 @@ import sys
 import time
 from pathlib import Path
 
-from drake_tactile.artifacts import ResultsFolder, versions
+from drake_tactile.artifacts import versions
+from drake_tactile.results_folder import ResultsFolder
 from drake_tactile.claims_report import write_claims
 from drake_tactile.config import ExperimentConfig, config_hash, dump_config
 from drake_tactile.models import prepare_models
@@ -67,7 +68,7 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: 
     """The whole experiment; writes results to ``out_dir`` and returns the metrics.
 
     The run is written into a temporary sibling folder and moved into place at the end
-    (:class:`~drake_tactile.artifacts.ResultsFolder`, ``manifest.json`` last): an interrupted
+    (:class:`~drake_tactile.results_folder.ResultsFolder`, ``manifest.json`` last): an interrupted
     or failed run leaves ``out_dir`` as it was, so its config.yaml always describes the
     metrics.json beside it. ``replay``: strategies whose first trial on each test
     trajectory gets a 3-D replay in ``replays/`` (drake_tactile/replay.py).

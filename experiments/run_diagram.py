@@ -31,7 +31,7 @@ import sys
 import time
 from pathlib import Path
 
-from drake_tactile.artifacts import check_results_target
+from drake_tactile.results_folder import check_results_target
 from drake_tactile.cli import add_config_arguments, checking, experiment_config, run
 from drake_tactile.config import dump_config
 from drake_tactile.experiment import run_experiment

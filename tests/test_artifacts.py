@@ -1,4 +1,4 @@
-"""artifacts.py: strict JSON, atomic files, and results folders that are complete or absent."""
+"""artifacts.py and results_folder.py: strict JSON, atomic files, and results folders that are complete or absent."""
 
 import hashlib
 import json
@@ -11,15 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drake_tactile import artifacts
-from drake_tactile.artifacts import (
-    MANIFEST,
-    ResultsFolder,
-    atomic_write_bytes,
-    atomic_write_text,
-    strict_json_dumps,
-    verify_manifest,
-)
+from drake_tactile import results_folder
+from drake_tactile.artifacts import atomic_write_bytes, atomic_write_text, strict_json_dumps
+from drake_tactile.results_folder import MANIFEST, ResultsFolder, verify_manifest
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -97,7 +91,7 @@ def test_exception_leaves_the_old_folder(tmp_path):
 
 
 def test_two_rename_fallback(tmp_path, monkeypatch):
-    monkeypatch.setattr(artifacts, "_exchange", lambda a, b: False)
+    monkeypatch.setattr(results_folder, "_exchange", lambda a, b: False)
     target = tmp_path / "ball"
     for tag in (1, 2):
         with ResultsFolder(target) as out:
@@ -107,7 +101,7 @@ def test_two_rename_fallback(tmp_path, monkeypatch):
 
 _KILLED = """
 import os, signal, sys
-from drake_tactile.artifacts import ResultsFolder
+from drake_tactile.results_folder import ResultsFolder
 with ResultsFolder(sys.argv[1]) as out:
     out.write_text("config.yaml", "run: killed\\n")
     os.kill(os.getpid(), signal.SIGKILL)

@@ -19,8 +19,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pydrake.multibody.plant import MultibodyPlantConfig
 
-from drake_tactile import artifacts, cli
-from drake_tactile.artifacts import MANIFEST, ResultsFolder, UnsafeTarget, check_results_target
+from drake_tactile import artifacts, cli, results_folder
+from drake_tactile.results_folder import MANIFEST, ResultsFolder, UnsafeTarget, check_results_target
 from drake_tactile.config import ConfigError, ExperimentConfig, apply_override
 from drake_tactile.resolve import resolve
 
@@ -90,14 +90,14 @@ def test_the_home_folder_and_its_ancestors_are_refused(tmp_path, monkeypatch, ca
 
 def test_the_repository_its_ancestors_and_any_git_work_tree_are_refused(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    assert artifacts.REPO_ROOT == REPO
+    assert results_folder.REPO_ROOT == REPO
     for target in (REPO, REPO.parent):
         with pytest.raises(UnsafeTarget, match="repository"):
             check_results_target(target)
     # a folder holding a .git is refused even with a manifest of ours inside
     other = tmp_path / "other_repo"
     (other / ".git").mkdir(parents=True)
-    (other / MANIFEST).write_text(json.dumps({"format": artifacts.MANIFEST_FORMAT, "files": {}}))
+    (other / MANIFEST).write_text(json.dumps({"format": results_folder.MANIFEST_FORMAT, "files": {}}))
     with pytest.raises(UnsafeTarget, match=r"\.git"):
         ResultsFolder(other)
     with pytest.raises(UnsafeTarget, match="not a folder"):
