@@ -214,12 +214,13 @@ def test_environment_errors_name_the_file(tmp_path, capsys):
 
 def test_ctrl_c_during_the_trials_stops_every_process_without_a_traceback(tmp_path):
     """A real SIGINT to the process group while two pool workers run trials (as a terminal's
-    Ctrl-C): exit 130, one line, no results folder and no temporary sibling left."""
+    Ctrl-C): exit 130, one line, no results folder and no temporary sibling left. 16 trials
+    of 5000 steps: the trial stage outlasts the 3 s wait on a fast machine too."""
     out = tmp_path / "out"
     env = dict(os.environ, DRAKE_TACTILE_ALLOCATOR="system")
     proc = subprocess.Popen([sys.executable, str(REPO / "experiments" / "run_diagram.py"), *QUICK[:3],
                              "--strategies", "pid_low_gain,oracle", "--set", "data.workers=2",
-                             "--set", "test_steps=5000", "--out", str(out)],
+                             "--set", "test_steps=5000", "--trials", "8", "--out", str(out)],
                             stderr=subprocess.PIPE, text=True, start_new_session=True, env=env)
     deadline = time.time() + 120
     seen = ""
