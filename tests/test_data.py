@@ -1,5 +1,6 @@
 """Data collection: file round trip, measured acceleration, s linear in mass, cache, errors."""
 
+import importlib.metadata
 import time
 
 import numpy as np
@@ -32,7 +33,7 @@ def test_round_trip_and_format(short_ball):
     assert np.allclose(arrays["t"], np.arange(n) * 1e-3) and np.all(arrays["mass"] == 0.005)
     for key in ("config", "drake_version", "seed", "noise_seed", "git_commit", "tracking"):
         assert key in meta
-    assert meta["drake_version"].startswith("1.51")
+    assert meta["drake_version"] == importlib.metadata.version("drake")  # the installed Drake
 
 
 def test_measured_acceleration_matches_velocity_record(short_ball):
