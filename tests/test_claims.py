@@ -215,6 +215,33 @@ def test_claims_table_rewrites_only_the_readme_block(tmp_path, capsys):
     assert readme.read_text() == "no markers\n"
 
 
+def test_claims_table_puts_the_other_runs_tables_on_their_page(tmp_path, capsys):
+    from drake_tactile.trials import summarize
+
+    table = _claims_table()
+    for name, metrics in (("ball", _ball()), ("ball_realistic", _ball())):
+        metrics["summary"] = summarize(metrics["trials"])
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "metrics.json").write_text(json.dumps(metrics))
+    readme, page = tmp_path / "README.md", tmp_path / "results.md"
+    readme.write_text(f"{table.BEGIN}\n{table.END}\n")
+    page.write_text(f"# page\n{table.TABLES_BEGIN}\nold\n{table.TABLES_END}\nend\n")
+    args = [str(tmp_path / "ball"), "--realistic", str(tmp_path / "ball_realistic"), "--write-readme",
+            "--readme", str(readme)]
+    assert table.main(args + ["--tables-page", str(page)]) == 0
+    capsys.readouterr()
+    text, other = readme.read_text(), page.read_text()
+    # the claims and the ideal run's figures in the README; the realistic run's on the page
+    assert "| claim | ideal sensing | realistic sensing |" in text and "(`" + str(tmp_path / "ball") + "`)" in text
+    assert "ball_realistic`)" not in text and "ball_realistic`)" in other and "| claim |" not in other
+    assert other.startswith("# page\n") and other.endswith(f"{table.TABLES_END}\nend\n") and "old" not in other
+    # a page without its markers: exit 2 and neither file touched
+    page.write_text("no markers\n")
+    assert table.main(args + ["--tables-page", str(page)]) == 2
+    assert readme.read_text() == text and page.read_text() == "no markers\n"
+    assert table.main(args[:3] + ["--tables-page", str(page)]) == 2  # --tables-page without --write-readme
+
+
 def test_c6_from_push_sweep_cells():
     from drake_tactile.claims_report import pushed_trials, with_pushes
 
