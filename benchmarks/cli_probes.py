@@ -187,8 +187,9 @@ def probe_replay_truncated(P: Probes):
 
 def probe_sigint(P: Probes):
     out = P.scratch / "out_sigint"
+    # 16 trials of 5000 steps: the trial stage outlasts the 3 s wait on a fast machine too
     cmd = (f"{P.tool('run_diagram')} --task ball --quick --strategies pid_low_gain,oracle --set data.workers=2 "
-           f"--set test_steps=5000 --out {out}")
+           f"--set test_steps=5000 --trials 8 --out {out}")
     proc = subprocess.Popen(shlex.split(cmd), cwd=P.scratch, env=P.env, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     seen, deadline = "", time.time() + 300
@@ -248,27 +249,34 @@ def probe_damaged_cell(P: Probes):
 
 def probe_sigkill_orphans(P: Probes):
     cmd = (f"{P.tool('run_diagram')} --task ball --quick --strategies pid_low_gain,oracle --set data.workers=2 "
-           f"--set test_steps=5000 --out {P.scratch}/out_kill")
+           f"--set test_steps=5000 --trials 8 --out {P.scratch}/out_kill")
     proc = subprocess.Popen(shlex.split(cmd), cwd=P.scratch, env=P.env, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     seen, deadline = "", time.time() + 300
     while "[3/4]" not in seen and time.time() < deadline and proc.poll() is None:
         seen += proc.stderr.readline()
     time.sleep(2.0)
+
+    def session():
+        ps = subprocess.run(["ps", "-o", "pid,stat", "--no-headers", "-g", str(proc.pid)], capture_output=True,
+                            text=True).stdout.split("\n")
+        return [p for p in ps if p.strip() and p.split()[1][0] != "Z"]
+
+    before = len(session())  # the tool and its pool's processes, while the trials run
     proc.kill()
     proc.wait()
     t0, alive, first = time.time(), [], None
     while time.time() - t0 < 30:
-        ps = subprocess.run(["ps", "-o", "pid,stat", "--no-headers", "-g", str(proc.pid)], capture_output=True,
-                            text=True).stdout.split("\n")
-        alive = [p for p in ps if p.strip() and p.split()[1][0] != "Z"]
+        alive = session()
         first = first if first is not None else alive
         if not alive:
             break
         time.sleep(0.2)
     wall = time.time() - t0
     return ("SIGKILL of run_diagram during the trials", -9, f"{len(alive)} process(es) left after {wall:.1f} s",
-            not alive and wall < 2.0, f"pool workers must stop with the parent (within 2 s); first seen: {first}")
+            before > 2 and not alive and wall < 2.0,
+            f"pool workers must stop with the parent (within 2 s); {before} process(es) before the kill, "
+            f"first seen after: {first}")
 
 
 def probe_modes(P: Probes):
