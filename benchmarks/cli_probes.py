@@ -190,8 +190,10 @@ def probe_sigint(P: Probes):
     # 16 trials of 5000 steps: the trial stage outlasts the 3 s wait on a fast machine too
     cmd = (f"{P.tool('run_diagram')} --task ball --quick --strategies pid_low_gain,oracle --set data.workers=2 "
            f"--set test_steps=5000 --trials 8 --out {out}")
+    # SIGINT's default action in the tool, as under a terminal (a probe run started in the
+    # background inherits it ignored, and Python keeps an ignored SIGINT ignored)
     proc = subprocess.Popen(shlex.split(cmd), cwd=P.scratch, env=P.env, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     seen, deadline = "", time.time() + 300
     while "[3/4]" not in seen and time.time() < deadline and proc.poll() is None:
         seen += proc.stderr.readline()

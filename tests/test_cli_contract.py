@@ -212,6 +212,13 @@ def test_environment_errors_name_the_file(tmp_path, capsys):
     assert line.startswith(f"error: {tmp_path / 'a_file' / 'model.json'}: cannot write")
 
 
+def _default_sigint():
+    """In the child before exec: Ctrl-C's default action, as under a terminal. A test run
+    started in the background by a non-interactive shell inherits SIGINT ignored, and Python
+    keeps an ignored SIGINT ignored, so the tool would never see the signal."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_during_the_trials_stops_every_process_without_a_traceback(tmp_path):
     """A real SIGINT to the process group while two pool workers run trials (as a terminal's
     Ctrl-C): exit 130, one line, no results folder and no temporary sibling left. 16 trials
@@ -221,8 +228,9 @@ def test_ctrl_c_during_the_trials_stops_every_process_without_a_traceback(tmp_pa
     proc = subprocess.Popen([sys.executable, str(REPO / "experiments" / "run_diagram.py"), *QUICK[:3],
                              "--strategies", "pid_low_gain,oracle", "--set", "data.workers=2",
                              "--set", "test_steps=5000", "--trials", "8", "--out", str(out)],
-                            stderr=subprocess.PIPE, text=True, start_new_session=True, env=env)
-    deadline = time.time() + 120
+                            stderr=subprocess.PIPE, text=True, start_new_session=True, env=env,
+                            preexec_fn=_default_sigint)
+    deadline = time.time() + 600  # a cold cache on a slow machine
     seen = ""
     while "[3/4]" not in seen and time.time() < deadline:
         seen += proc.stderr.readline()
@@ -234,10 +242,13 @@ def test_ctrl_c_during_the_trials_stops_every_process_without_a_traceback(tmp_pa
     assert "Traceback" not in rest and "KeyboardInterrupt" not in rest
     assert rest.strip().splitlines()[-1] == "run_diagram: interrupted; nothing half-written was kept"
     assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".out.")]
-    time.sleep(1.0)
-    listed = subprocess.run(["ps", "-o", "pid,stat,args", "--no-headers", "-g", str(proc.pid)], capture_output=True,
-                            text=True).stdout.strip().splitlines()
-    assert [p for p in listed if p.split()[1][0] != "Z"] == []  # dead (a zombie not yet reaped by init is dead)
+    deadline, alive = time.time() + 15.0, None   # the workers stop within seconds, also on a loaded machine
+    while alive != [] and time.time() < deadline:
+        time.sleep(0.2)
+        listed = subprocess.run(["ps", "-o", "pid,stat,args", "--no-headers", "-g", str(proc.pid)],
+                                capture_output=True, text=True).stdout.strip().splitlines()
+        alive = [p for p in listed if p.split()[1][0] != "Z"]  # a zombie not yet reaped by init is dead
+    assert alive == []
 
 
 # ----------------------------------------------------------------------------- config values
