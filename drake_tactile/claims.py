@@ -328,7 +328,7 @@ def _c5(claim, metrics, trials):
     if bad:
         return _entry(claim, FAIL, f"{name} does not track better than dynamics over the last 2000 steps on "
                       + ", ".join(bad), measured, names)
-    listed = ", ".join(f"{ratios[tr]:.2f}" for tr in trajs)
+    listed = ", ".join(f"{ratios[tr]:.2g}" for tr in trajs)
     return _entry(claim, PASS, f"{name} tracks better than dynamics over the last 2000 steps on every line "
                   f"(ratios {listed})", measured, names)
 
