@@ -219,8 +219,10 @@ def probe_readonly_models(P: Probes):
     finally:
         subprocess.run(["umount", str(models)])
     line = last_line(err)
-    return ("read-only .cache/models (a read-only bind mount)", code, line,
-            code == 2 and str(models) in line and "Traceback" not in err, "the line must name the cache")
+    ok = code == 2 and str(models) in line and "Traceback" not in err
+    tb = err[err.index("Traceback"):][:300].replace("\n", " | ") if "Traceback" in err else ""
+    return ("read-only .cache/models (a read-only bind mount)", code, line, ok,
+            "the line must name the cache" + (f"; printed: {tb}" if tb else ""))
 
 
 def probe_empty_model_json(P: Probes):
