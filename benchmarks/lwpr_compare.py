@@ -46,7 +46,7 @@ def _bench(worktree: Path, cache: Path, preset: str) -> dict:
     code = (f"import sys, runpy; sys.argv = {argv!r}; "
             f"import drake_tactile.lwpr as L; assert L.__file__.startswith({str(worktree)!r}), L.__file__; "
             f"runpy.run_path({str(BENCH)!r}, run_name='__main__')")
-    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd=worktree)
     if r.returncode != 0:
         raise RuntimeError(f"lwpr_bench failed at {worktree.name} ({preset}):\n{r.stderr[-2000:]}")
     return json.loads(r.stdout.strip().splitlines()[-1])
