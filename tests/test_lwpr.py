@@ -634,15 +634,16 @@ def test_batch_predict_equals_predict_one_bit_for_bit(many_rf_data, kernel):
     output (trusted and not, some predicting without their last projection, 2 to 4
     projections with the Gaussian kernel); also for batches that end in a partial tile,
     and at another cutoff."""
+    from drake_tactile.lwpr import _layout as L
     from drake_tactile.lwpr import _packed as K
     X, Y, Q = many_rf_data
     m = LWPR(init_D=10.0, kernel=kernel, n_epochs=3, random_state=2).fit(X, Y)
     nrf = m._nrf
     assert nrf.min() > 200
     used = np.arange(m._I.shape[1])[None, :] < nrf[:, None]
-    R = m._I[..., K.NREG][used]
-    immature = np.take_along_axis(m._PR[..., K.NDATA], m._I[..., K.NREG, None] - 1, 2)[..., 0][used] <= 2.0 * 5
-    trusted = m._I[..., K.TRUST][used] != 0
+    R = m._I[..., L.NREG][used]
+    immature = np.take_along_axis(m._PR[..., L.NDATA], m._I[..., L.NREG, None] - 1, 2)[..., 0][used] <= 2.0 * 5
+    trusted = m._I[..., L.TRUST][used] != 0
     assert immature.any() and not immature.all() and trusted.any() and not trusted.all()
     if kernel == "gaussian":
         assert R.min() == 2 and R.max() >= 3

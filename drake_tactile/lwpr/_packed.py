@@ -7,9 +7,9 @@ import numpy as np
 from numba import njit
 
 from ._layout import (
-    MEANX, BETA, SSS2, SUMW, SUMECV2, NDATA, AC, ADD, QU, QP, BETA0, SSP, NREG, TRUST,
+    MEANX, BETA, SSS2, SUMW, SUMECV2, AC, ADD, QU, QP, BETA0, SSP, TRUST,
 )
-from ._predict import _candidate_q, _first_dimension_q, _normalised_into
+from ._predict import _candidate_q, _first_dimension_q, _normalised_into, _projections_used, _rf_weight
 
 
 # ---- the prediction pack ---------------------------------------------------------------
@@ -42,10 +42,7 @@ def pack_prediction(V, PR, A, Q, S, I, nrf, P):
             for i in range(N):
                 P[m, k, PK_SCAN + 2 * i] = A[m, AC, i, k]
                 P[m, k, PK_SCAN + 2 * i + 1] = A[m, ADD, i, k]
-            R = I[m, k, NREG]
-            nR = R
-            if PR[m, k, R - 1, NDATA] <= 2.0 * N:
-                nR = R - 1
+            nR = _projections_used(I, PR, m, k, N)
             P[m, k, b + PK_BETA0] = S[m, k, BETA0]
             P[m, k, b + PK_NR] = nR
             P[m, k, b + PK_TRUST] = I[m, k, TRUST]
@@ -75,6 +72,18 @@ def _q_rest(P, m, k, xn, q, limit):
     return q, True
 
 
+
+@njit(cache=True, inline="always")
+def _keep_if_near(P, m, k, xn, q, qcut, qbuf, cbuf, nc):
+    """Completes RF k's partial distance q (its first dimension) from its pack row; if it
+    stays <= qcut, records q in qbuf[k] and k as candidate nc. Returns the new count."""
+    q, keep = _q_rest(P, m, k, xn, q, qcut)
+    if keep:
+        qbuf[k] = q
+        cbuf[nc] = k
+        nc += 1
+    return nc
+
 @njit(cache=True)
 def _candidate_q_packed(P, A, m, nk, xn, qcut, qbuf, cbuf):
     """``_candidate_q`` with the same result (the same candidates, ascending, the same q bit
@@ -87,11 +96,7 @@ def _candidate_q_packed(P, A, m, nk, xn, qcut, qbuf, cbuf):
         q = qbuf[k]
         if not q <= qcut:
             continue
-        q, keep = _q_rest(P, m, k, xn, q, qcut)
-        if keep:
-            qbuf[k] = q
-            cbuf[nc] = k
-            nc += 1
+        nc = _keep_if_near(P, m, k, xn, q, qcut, qbuf, cbuf, nc)
     return nc
 
 
@@ -111,11 +116,7 @@ def _packed_sum(P, m, xn, qcut, cutoff, kern, tmp, qbuf, cbuf, nc):
         q = qbuf[k]
         if q > qcut or P[m, k, b + PK_TRUST] == 0.0:
             continue
-        if kern == 0:
-            w = math.exp(-0.5 * q)
-        else:
-            u = 1.0 - 0.25 * q
-            w = u * u if u > 0.0 else 0.0
+        w = _rf_weight(q, kern)
         if not (w > cutoff):
             continue
         nR = int(P[m, k, b + PK_NR])
@@ -208,11 +209,7 @@ def _candidate_q_near(P, A, m, nk, xn, qcut, qbuf, cbuf, sdmax, radius, cand, nc
         q += d * d * A[m, ADD, 0, k]
         if not q <= qcut:
             continue
-        q, keep = _q_rest(P, m, k, xn, q, qcut)
-        if keep:
-            qbuf[k] = q
-            cbuf[nc] = k
-            nc += 1
+        nc = _keep_if_near(P, m, k, xn, q, qcut, qbuf, cbuf, nc)
     return nc
 
 
@@ -377,11 +374,7 @@ def predict_batch_packed(P, A, nrf, norm_in, norm_out, qcut, cutoff, kern, X, wa
                 for l in range(nt):
                     ql = q[l]
                     if ql <= qcut:
-                        if kern == 0:
-                            w = math.exp(-0.5 * ql)
-                        else:
-                            u = 1.0 - 0.25 * ql
-                            w = u * u if u > 0.0 else 0.0
+                        w = _rf_weight(ql, kern)
                         if w > cutoff:
                             lane[nl] = l
                             wl[nl] = w

@@ -13,6 +13,26 @@ from ._train import _all_q
 
 
 @njit(cache=True, inline="always")
+def _rf_weight(q, kern):
+    """A receptive field's activation at squared distance q: the Gaussian exp(-q/2)
+    (``kern`` 0) or the bisquare (1 - q/4)^2 inside q < 4 (``kern`` 1)."""
+    if kern == 0:
+        return math.exp(-0.5 * q)
+    u = 1.0 - 0.25 * q
+    return u * u if u > 0.0 else 0.0
+
+
+@njit(cache=True, inline="always")
+def _projections_used(I, PR, m, k, N):
+    """The projections a prediction of RF (m, k) uses: all nReg, or nReg - 1 while the last
+    one has seen <= 2N samples (LWPR_SPEC.md, prediction)."""
+    R = I[m, k, NREG]
+    if PR[m, k, R - 1, NDATA] <= 2.0 * N:
+        return R - 1
+    return R
+
+
+@njit(cache=True, inline="always")
 def _normalised_into(x, norm_in, xn):
     """xn = x / norm_in elementwise; False (xn unspecified) if x holds NaN or infinity."""
     for i in range(x.shape[0]):
@@ -90,17 +110,10 @@ def _predict_point(V, PR, A, Q, G, S, I, nrf, m, xn, qcut, cutoff, diag, kern, w
         q = qbuf[k]
         if q > qcut or I[m, k, TRUST] == 0:
             continue
-        if kern == 0:
-            w = math.exp(-0.5 * q)
-        else:
-            u = 1.0 - 0.25 * q
-            w = u * u if u > 0.0 else 0.0
+        w = _rf_weight(q, kern)
         if not (w > cutoff):
             continue
-        R = I[m, k, NREG]
-        nR = R
-        if PR[m, k, R - 1, NDATA] <= 2.0 * N:
-            nR = R - 1
+        nR = _projections_used(I, PR, m, k, N)
         for i in range(N):
             tmp[i] = xn[i] - V[m, k, MEANX, i]
         yp = S[m, k, BETA0]
@@ -216,10 +229,7 @@ def predict_jacobian(V, PR, A, Q, G, S, I, nrf, X, norm_in, norm_out, qcut, cuto
                     dwdq = -0.5 * u if u > 0.0 else 0.0
                 if not (w > cutoff):
                     continue
-                R = I[m, k, NREG]
-                nR = R
-                if PR[m, k, R - 1, NDATA] <= 2.0 * N:
-                    nR = R - 1
+                nR = _projections_used(I, PR, m, k, N)
                 # D (xn - c)
                 if diag:
                     for i in range(N):
