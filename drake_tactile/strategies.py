@@ -64,6 +64,7 @@ from drake_tactile.systems.inertial_estimator import (DEFAULT_THETA_STD, Inertia
 from drake_tactile.systems.kalman import KalmanMassEstimator, MassPrior
 from drake_tactile.systems.linearized_kalman import make_linearized_kalman
 from drake_tactile.systems.oracle import OracleFeedforward
+from drake_tactile.systems.sample_buffer import check_grid, make_sample_buffer
 from drake_tactile.systems.structured_direct_map import make_planned_structured_direct, reset_rate_filter
 from drake_tactile.systems.tactile_mass import TactilePhysicsMassEstimator
 from drake_tactile.systems.torque_map import make_planned_torque_map
@@ -198,6 +199,23 @@ def add_fixed_mass(builder, station, ctx):
     return StrategyParts(tmap.GetOutputPort("tau"))
 
 
+def _connect_samples(builder, estimator, sources: dict, ctx) -> None:
+    """Wires ``sources`` ({part name: output port}) into ``estimator``: straight to its
+    inputs of those names when it updates every step, else through a
+    :func:`make_sample_buffer` of its ``layout`` into its ``samples`` input."""
+    layout = estimator.layout
+    if layout.n_samples == 1:
+        for name, port in sources.items():
+            builder.Connect(port, estimator.GetInputPort(name))
+        return
+    check_grid(layout.n_samples, ctx.config.scene.time_step, len(ctx.x_desired))
+    buffer = builder.AddNamedSystem(f"{estimator.get_name()}_samples",
+                                    make_sample_buffer(layout, ctx.config.scene.time_step))
+    for name, port in sources.items():
+        builder.Connect(port, buffer.GetInputPort(name))
+    builder.Connect(buffer.GetOutputPort("samples"), estimator.GetInputPort("samples"))
+
+
 def _add_kalman_pathway(builder, station, ctx, obs_model: LinearInMassModel, observation: OutputPort):
     """the torque map at x_d with the mass estimate of a Kalman filter on ``observation`` whose
     model ``obs_model`` is evaluated at the measured sample (inside the filter's update)."""
@@ -206,15 +224,16 @@ def _add_kalman_pathway(builder, station, ctx, obs_model: LinearInMassModel, obs
     k = control.kalman
     tmap = _planned_torque_map(builder, ctx)
     if control.estimator == "exact":
-        kalman = KalmanMassEstimator(obs_model.n_out, time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega,
-                                     observation_model=obs_model)
+        kalman = builder.AddNamedSystem("kalman", KalmanMassEstimator(
+            obs_model.n_out, time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega, observation_model=obs_model,
+            period_steps=control.estimator_period_steps))
+        _connect_samples(builder, kalman, {"x": station.GetOutputPort("arm.sample"), "observation": observation}, ctx)
     elif control.estimator == "linearized":
-        kalman = make_linearized_kalman(obs_model, ctx.x_desired, dt, k.Omega)
+        kalman = builder.AddNamedSystem("kalman", make_linearized_kalman(obs_model, ctx.x_desired, dt, k.Omega))
+        builder.Connect(observation, kalman.GetInputPort("observation"))
+        builder.Connect(station.GetOutputPort("arm.sample"), kalman.GetInputPort("x"))
     else:
         raise ValueError(f"unknown control.estimator {control.estimator!r}; valid: exact, linearized")
-    kalman = builder.AddNamedSystem("kalman", kalman)
-    builder.Connect(observation, kalman.GetInputPort("observation"))
-    builder.Connect(station.GetOutputPort("arm.sample"), kalman.GetInputPort("x"))
     builder.Connect(kalman.GetOutputPort("mass"), tmap.GetInputPort("mass"))
     estimate = builder.AddNamedSystem("mass_estimate", Multiplexer([1, 1]))
     builder.Connect(kalman.GetOutputPort("mass"), estimate.get_input_port(0))
@@ -312,9 +331,10 @@ def add_inertial(builder, station, ctx):
     omega = np.array([mb.omega_mass] + [mb.omega_shape] * 9)
     est = builder.AddNamedSystem("inertial_ekf", InertialParameterEstimator(
         reg, time_step=dt, tau_var=tau_var, Omega=omega, iterations=mb.iterations,
-        outlier_nis=mb.outlier_nis if mb.outlier_nis > 0 else None, prefilter_hz=mb.prefilter_hz))
-    builder.Connect(station.GetOutputPort("arm.sample"), est.x_port)
-    builder.Connect(station.GetOutputPort("arm.torque_measured"), est.tau_port)
+        outlier_nis=mb.outlier_nis if mb.outlier_nis > 0 else None, prefilter_hz=mb.prefilter_hz,
+        period_steps=c.estimator_period_steps))
+    _connect_samples(builder, est, {"x": station.GetOutputPort("arm.sample"),
+                                    "tau": station.GetOutputPort("arm.torque_measured")}, ctx)
     ff = builder.AddNamedSystem("inertial_feedforward", make_planned_inertial_feedforward(reg, ctx.x_desired, dt))
     builder.Connect(est.pi_port, ff.GetInputPort("pi"))
 
@@ -338,9 +358,10 @@ def add_tactile_physics(builder, station, ctx):
                              force_model_std=c.model_based.force_model_std)
     k = c.kalman
     est = builder.AddNamedSystem("tactile_physics_kalman", TactilePhysicsMassEstimator(
-        physics, time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega, prefilter_hz=c.model_based.prefilter_hz))
-    builder.Connect(station.GetOutputPort("arm.sample"), est.x_port)
-    builder.Connect(station.GetOutputPort("tactile.s"), est.s_port)
+        physics, time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega, prefilter_hz=c.model_based.prefilter_hz,
+        period_steps=c.estimator_period_steps))
+    _connect_samples(builder, est, {"x": station.GetOutputPort("arm.sample"), "s": station.GetOutputPort("tactile.s")},
+                     ctx)
     # Feed-forward: Drake's inverse dynamics with a ball of mass m_hat at the grasp centre.
     ff = builder.AddNamedSystem("ball_feedforward", make_planned_inertial_feedforward(
         PayloadRegressor(ctx.config.scene), ctx.x_desired, dt, unit_payload=sphere_pi(1.0)))

@@ -64,7 +64,7 @@ class ControlConfig:
     RULES: ClassVar[dict] = {
         "feedback_fraction": Rule(low=0.0, sentinel=-1.0), "fixed_mass": NONNEGATIVE,
         "torque_model_std": NONNEGATIVE, "sensor_model_std": NONNEGATIVE, "object_loss_m": POSITIVE,
-        "estimator": Rule(choices=("exact", "linearized"))}
+        "estimator": Rule(choices=("exact", "linearized")), "estimator_period_steps": Rule(low=1)}
     """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
 
 
@@ -89,3 +89,11 @@ class ControlConfig:
     learned map at the measured sample every step (the paper; one Python callback a step),
     ``linearized`` expands it to first order about the planned path and runs in C++
     (systems/linearized_kalman.py; several times cheaper a step)."""
+    estimator_period_steps: int = 1
+    """N: the mass estimators of ``dynamics`` and ``tactile`` (the exact filter), ``inertial``
+    and ``tactile_physics`` update every N plant steps on the N samples since their last
+    update, buffered in C++ (systems/sample_buffer.py): the per-step filter's estimate at every
+    N-th step, held between (the feed-forward's estimate up to N - 1 steps old); 1: every step.
+    The linearized filter runs in C++ every step and ignores it. N must keep the updates on the
+    plant's grid (systems/sample_buffer.py's ``check_grid``: at 1 ms, e.g. 2, 4, 5, 8, 10, 16,
+    20, 40)."""

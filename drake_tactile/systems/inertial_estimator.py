@@ -29,10 +29,18 @@ linearly) is averaged: a regression on a noisy regressor is biased towards zero
 quantised encoders, is noisy. R is left at the per-sample value (the filtered residuals are
 correlated over ~1/(2 pi f): the information of the raw samples, roughly).
 
+Multi-rate (``period_steps`` N > 1): the update runs every N dt on the N samples since the
+last one, read from one ``samples`` input (N 12, newest first, each [x, tau];
+systems/sample_buffer.py keeps them in C++) instead of ``x`` and ``tau``: the per-step
+filter's N updates in turn in one callback (the regressor's Drake kinematics per sample,
+the compiled EKF update per sample, the Context read and written once), so the state at
+t_k (k a multiple of N) is the per-step filter's at t_k, and holds between updates.
+
 Ports:
     inputs:   x     (9)   measured q, v, vdot of the arm's completed step (the step
                           measurement's ``x``)
               tau   (3)   the torque measured during that step [N m]
+              (samples (N 12) instead of both, with ``period_steps`` N > 1)
     outputs:  pi    (10)  pi(theta), from state (``drake_tactile.inertial.PI_NAMES``)
               mass  (1)   pi[0], from state
               theta (10)  from state
@@ -71,6 +79,7 @@ from drake_tactile import _grasp_kernels as _kernels
 from drake_tactile.config import SceneConfig
 from drake_tactile.inertial import pi_from_theta, sphere_pi, theta_from_pi
 from drake_tactile.payload_regressor import PayloadRegressor
+from drake_tactile.systems.sample_buffer import SampleLayout
 
 DEFAULT_THETA_STD = np.array([1.0, 0.5, 0.5, 0.5, 0.005, 0.005, 0.005, 0.01, 0.01, 0.01])
 """Prior std of theta: alpha and d_i (dimensionless: a factor e^(2 std) on the mass, e^std
@@ -163,8 +172,12 @@ class InertialParameterEstimator(LeafSystem):
                  time_step: float = 1e-3, theta0=None, P0=None, Omega=None, tau_var=1e-8,
                  skip_first: bool = True, iterations: int = 5,
                  linearization_tol: float = 0.1, outlier_nis: float | None = None,
-                 prefilter_hz: float = 0.0):
+                 prefilter_hz: float = 0.0, period_steps: int = 1):
         super().__init__()
+        if int(period_steps) != period_steps or period_steps < 1:
+            raise ValueError(f"period_steps must be an integer >= 1, got {period_steps}")
+        self.period_steps = int(period_steps)
+        self.layout = SampleLayout((("x", 9), ("tau", 3)), self.period_steps)
         if not (np.isfinite(time_step) and time_step > 0):
             raise ValueError(f"time_step must be > 0, got {time_step}")
         if int(iterations) < 1:
@@ -195,8 +208,12 @@ class InertialParameterEstimator(LeafSystem):
         self._skip_first = bool(skip_first)
         self.time_step = float(time_step)
 
-        self.x_port = self.DeclareVectorInputPort("x", 9)
-        self.tau_port = self.DeclareVectorInputPort("tau", 3)
+        self.x_port = self.tau_port = self.samples_port = None
+        if self.period_steps > 1:
+            self.samples_port = self.DeclareVectorInputPort("samples", self.layout.size)
+        else:
+            self.x_port = self.DeclareVectorInputPort("x", 9)
+            self.tau_port = self.DeclareVectorInputPort("tau", 3)
         pi0 = pi_prior
         self._theta_index = self.DeclareDiscreteState(theta0)
         self._P_index = self.DeclareDiscreteState(P0.ravel())
@@ -205,7 +222,8 @@ class InertialParameterEstimator(LeafSystem):
         self._mass_var_index = self.DeclareDiscreteState(np.array([(2.0 * pi0[0]) ** 2 * P0[0, 0]]))
         # Prefilter memory: [Y (30), tau_arm (3), tau (3), samples seen (1)].
         self._pf_index = self.DeclareDiscreteState(np.zeros(37)) if self._pf_a is not None else None
-        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self.time_step, offset_sec=0.0, update=self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self.period_steps * self.time_step, offset_sec=0.0,
+                                                update=self._update)
         self.pi_port = self.DeclareStateOutputPort("pi", self._pi_index)
         self.mass_port = self.DeclareStateOutputPort("mass", self._mass_index)
         self.theta_port = self.DeclareStateOutputPort("theta", self._theta_index)
@@ -239,32 +257,50 @@ class InertialParameterEstimator(LeafSystem):
     def _update(self, context, discrete_state):
         if self._skip_first and context.get_time() < 0.5 * self.time_step:
             return
+        if self.samples_port is None:
+            X, TAU = self.x_port.Eval(context)[None, :], self.tau_port.Eval(context)[None, :]
+        else:
+            parts = self.layout.unpack(self.samples_port.Eval(context))
+            X, TAU = parts["x"], parts["tau"]
         theta = context.get_discrete_state(self._theta_index).get_value()
         P = context.get_discrete_state(self._P_index).get_value().reshape(10, 10)
-        x = self.x_port.Eval(context)
-        tau = self.tau_port.Eval(context)
-        if not math.isfinite(x.sum() + tau.sum()):
-            raise RuntimeError(f"InertialParameterEstimator at t={context.get_time()}: non-finite input x={x}, tau={tau}")
-        Y, tau_arm = self.regressor.regressor(x)
-        if self._pf_a is not None:
-            u = np.concatenate([Y.ravel(), tau_arm, tau])
-            memory = context.get_discrete_state(self._pf_index).get_value()
-            f = u if memory[36] == 0.0 else self._pf_a * memory[:36] + (1.0 - self._pf_a) * u
-            discrete_state.get_mutable_vector(self._pf_index).SetFromVector(np.append(f, memory[36] + 1.0))
-            if memory[36] + 1.0 < self._pf_warmup:
-                return  # the filter still remembers its first samples: no update yet
-            Y, tau_arm, tau = f[:30].reshape(3, 10), f[30:33], f[33:36]
-        theta_new, P_new, pi = np.empty(10), np.empty((10, 10)), np.empty(10)
-        _kernels.ekf_update_into(theta, P, tau, Y, tau_arm, self._r, self._Omega, self._iterations, self._lin_tol,
-                                 -1.0 if self._outlier_nis is None else self._outlier_nis, theta_new, P_new, pi)
-        if not math.isfinite(theta_new.sum() + P_new.sum()):
-            raise RuntimeError(f"InertialParameterEstimator at t={context.get_time()}: update not finite "
-                               f"(theta={theta}, x={x}, tau={tau})")
-        discrete_state.get_mutable_vector(self._theta_index).SetFromVector(theta_new)
-        discrete_state.get_mutable_vector(self._P_index).SetFromVector(P_new.ravel())
+        memory = None if self._pf_a is None else context.get_discrete_state(self._pf_index).get_value()
+        pi = P_new = None
+        n = X.shape[0]
+        for i in range(n):
+            x, tau = X[i], TAU[i]
+            if not math.isfinite(x.sum() + tau.sum()):
+                raise RuntimeError(f"InertialParameterEstimator at t={self._time(context, i, n)}: non-finite input "
+                                   f"x={x}, tau={tau}")
+            Y, tau_arm = self.regressor.regressor(x)
+            if memory is not None:
+                u = np.concatenate([Y.ravel(), tau_arm, tau])
+                f = u if memory[36] == 0.0 else self._pf_a * memory[:36] + (1.0 - self._pf_a) * u
+                memory = np.append(f, memory[36] + 1.0)
+                if memory[36] < self._pf_warmup:
+                    continue  # the filter still remembers its first samples: no update yet
+                Y, tau_arm, tau = f[:30].reshape(3, 10), f[30:33], f[33:36]
+            theta_new, P_new, pi = np.empty(10), np.empty((10, 10)), np.empty(10)
+            _kernels.ekf_update_into(theta, P, tau, Y, tau_arm, self._r, self._Omega, self._iterations,
+                                     self._lin_tol, -1.0 if self._outlier_nis is None else self._outlier_nis,
+                                     theta_new, P_new, pi)
+            if not math.isfinite(theta_new.sum() + P_new.sum()):
+                raise RuntimeError(f"InertialParameterEstimator at t={self._time(context, i, n)}: update not "
+                                   f"finite (theta={theta}, x={x}, tau={tau})")
+            theta, P = theta_new, P_new
+        if memory is not None:
+            discrete_state.get_mutable_vector(self._pf_index).SetFromVector(memory)
+        if pi is None:
+            return  # no sample past the prefilter's warm-up: the estimate stays
+        discrete_state.get_mutable_vector(self._theta_index).SetFromVector(theta)
+        discrete_state.get_mutable_vector(self._P_index).SetFromVector(P.ravel())
         discrete_state.get_mutable_vector(self._pi_index).SetFromVector(pi)
         discrete_state.get_mutable_vector(self._mass_index).SetAtIndex(0, pi[0])
-        discrete_state.get_mutable_vector(self._mass_var_index).SetAtIndex(0, (2.0 * pi[0]) ** 2 * P_new[0, 0])
+        discrete_state.get_mutable_vector(self._mass_var_index).SetAtIndex(0, (2.0 * pi[0]) ** 2 * P[0, 0])
+
+    def _time(self, context, i, n):
+        """The time of sample i of the n this update takes."""
+        return context.get_time() - (n - 1 - i) * self.time_step
 
 
 class InertialFeedforward(LeafSystem):

@@ -44,6 +44,14 @@ With ``skip_first`` the update at t = 0 is a no-op, so the first one to change t
 state is at t = time_step (the step measurement has no completed step at t = 0). The
 event itself sits on the plant's grid k dt (offset 0).
 
+Multi-rate (``period_steps`` N > 1, with an ``observation_model``): the update runs every
+N dt on the N samples since the last one, read from one ``samples`` input (N (n_in + n_obs),
+newest first; each sample [x, observation]; systems/sample_buffer.py's
+:func:`~drake_tactile.systems.sample_buffer.make_sample_buffer` keeps them in C++) instead
+of ``x`` and ``observation``: the N updates of the per-step filter in turn, one compiled
+call (:func:`lwpr_kalman_update_batch`), so at t_k = k dt (k a multiple of N) the state is
+the per-step filter's at t_k; between updates it holds, up to N - 1 steps old.
+
 Guards: a NaN input, an infinite observation, g or h, or a non-finite
 result raises RuntimeError; a variance <= 0 raises RuntimeError unless
 ``var_floor`` > 0 is given, in which case Sigma is clipped from below at
@@ -62,6 +70,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_tactile.linear_in_mass import pair_components_into
 from drake_tactile.lwpr.predictor import pack_capacity
+from drake_tactile.systems.sample_buffer import SampleLayout
 
 
 from drake_tactile.config import KalmanConfig  # noqa: E402  (re-exported)
@@ -112,6 +121,23 @@ def lwpr_kalman_update(p1, p2, x, y, m, Q, Omega, m1, m2, noise_var, out, xn, tm
     return 0, m_next, Q_next
 
 
+@njit(cache=True)
+def lwpr_kalman_update_batch(p1, p2, X, Y, m, Q, Omega, m1, m2, noise_var, m_floor, out, xn, tmp, qbuf, cbuf):
+    """:func:`lwpr_kalman_update` on the samples X[i], Y[i] in turn (i = 0, 1, ...), each
+    update's estimate clipped from below at ``m_floor`` (-inf: no clip) and fed to the next:
+    the per-step filter's updates, one call. Returns (i, m, Q): i the first sample it could
+    not take (a status != 0; X.shape[0] when all were taken) and the estimate after the
+    samples before it."""
+    for i in range(X.shape[0]):
+        status, m_next, Q_next = lwpr_kalman_update(p1, p2, X[i], Y[i], m, Q, Omega, m1, m2, noise_var, out, xn,
+                                                    tmp, qbuf, cbuf)
+        if status != 0:
+            return i, m, Q
+        m = max(m_next, m_floor)
+        Q = Q_next
+    return X.shape[0], m, Q
+
+
 @dataclass(frozen=True)
 class MassPrior:
     """The prior of a mass estimator: mean m0 and variance Q0 (> 0). Every mass estimator's
@@ -144,12 +170,14 @@ class KalmanMassEstimator(LeafSystem):
         observation_model: optional model with n_in, n_out (= n_obs),
             components(x) and variance_from_conf(c1, c2, m); replaces the
             g, h, variance inputs by an ``x`` input (module docstring).
+        period_steps: N, the update every N ``time_step`` on the buffered samples
+            (module docstring; needs ``observation_model``); 1: every step.
     """
 
     def __init__(self, n_obs, time_step=1e-3, m0=KalmanConfig.m0,
                  Q0=KalmanConfig.Q0, Omega=KalmanConfig.Omega,
                  skip_first=True, m_floor=None, var_floor=None,
-                 observation_model=None):
+                 observation_model=None, period_steps=1):
         super().__init__()
         n_obs = int(n_obs)
         if n_obs < 1:
@@ -162,6 +190,12 @@ class KalmanMassEstimator(LeafSystem):
             raise ValueError(f"Omega must be finite and >= 0, got {Omega}")
         if var_floor is not None and not var_floor > 0:
             raise ValueError(f"var_floor must be > 0 or None, got {var_floor}")
+        if int(period_steps) != period_steps or period_steps < 1:
+            raise ValueError(f"period_steps must be an integer >= 1, got {period_steps}")
+        if period_steps > 1 and observation_model is None:
+            raise ValueError("period_steps > 1 needs an observation_model (the g, h, variance inputs "
+                             "are evaluated at the update's time only)")
+        self.period_steps = int(period_steps)
         self._Omega = float(Omega)
         self._m_floor = None if m_floor is None else float(m_floor)
         self._var_floor = None if var_floor is None else float(var_floor)
@@ -177,17 +211,21 @@ class KalmanMassEstimator(LeafSystem):
             raise ValueError(f"observation_model has {observation_model.n_out} "
                              f"outputs, n_obs is {n_obs}")
 
-        self.observation_port = self.DeclareVectorInputPort("observation",
-                                                            n_obs)
-        if observation_model is None:
-            self.g_port = self.DeclareVectorInputPort("g", n_obs)
-            self.h_port = self.DeclareVectorInputPort("h", n_obs)
-            self.variance_port = self.DeclareVectorInputPort("variance", n_obs)
-            self.x_port = None
+        self.layout = None if observation_model is None else SampleLayout(
+            (("x", int(observation_model.n_in)), ("observation", n_obs)), self.period_steps)
+        """The parts of one sample and N (None without an observation_model)."""
+        self.g_port = self.h_port = self.variance_port = self.x_port = self.observation_port = None
+        self.samples_port = None
+        if self.period_steps > 1:
+            self.samples_port = self.DeclareVectorInputPort("samples", self.layout.size)
         else:
-            self.g_port = self.h_port = self.variance_port = None
-            self.x_port = self.DeclareVectorInputPort(
-                "x", int(observation_model.n_in))
+            self.observation_port = self.DeclareVectorInputPort("observation", n_obs)
+            if observation_model is None:
+                self.g_port = self.DeclareVectorInputPort("g", n_obs)
+                self.h_port = self.DeclareVectorInputPort("h", n_obs)
+                self.variance_port = self.DeclareVectorInputPort("variance", n_obs)
+            else:
+                self.x_port = self.DeclareVectorInputPort("x", int(observation_model.n_in))
 
         self._m_index = self.DeclareDiscreteState(np.array([float(m0)]))
         self._Q_index = self.DeclareDiscreteState(np.array([float(Q0)]))
@@ -197,7 +235,7 @@ class KalmanMassEstimator(LeafSystem):
         # sample). skip_first makes the t = 0 update a no-op instead.
         self._skip_first = bool(skip_first)
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self.time_step, offset_sec=0.0, update=self._update)
+            period_sec=self.period_steps * self.time_step, offset_sec=0.0, update=self._update)
 
         self.mass_port = self.DeclareStateOutputPort("mass", self._m_index)
         self.mass_variance_port = self.DeclareStateOutputPort(
@@ -208,49 +246,67 @@ class KalmanMassEstimator(LeafSystem):
         context.get_mutable_discrete_state(self._m_index).SetAtIndex(0, float(prior.m0))
         context.get_mutable_discrete_state(self._Q_index).SetAtIndex(0, float(prior.Q0))
 
+    def _samples(self, context):
+        """(X (N, n_in), Y (N, n_obs)), oldest sample first."""
+        if self.samples_port is None:
+            return self.x_port.Eval(context)[None, :], self.observation_port.Eval(context)[None, :]
+        parts = self.layout.unpack(self.samples_port.Eval(context))
+        return parts["x"], parts["observation"]
+
     def _update(self, context, discrete_state):
         if self._skip_first and context.get_time() < 0.5 * self.time_step:
             return  # the update's output starts as a copy of the state: no change
         m = context.get_discrete_state(self._m_index).GetAtIndex(0)
         Q = context.get_discrete_state(self._Q_index).GetAtIndex(0)
-        y = self.observation_port.Eval(context)
-        if self._fused:
-            p1, p2, m1, m2 = self._model.lwpr_pair()
-            out, xn, tmp, qbuf, cbuf = self._work
-            if qbuf.shape[0] < max(pack_capacity(p1), pack_capacity(p2)):
-                self._work = out, xn, tmp, qbuf, cbuf = self._model.work_buffers()
-            status, m_next, Q_next = lwpr_kalman_update(
-                p1, p2, self.x_port.Eval(context), y, m, Q, self._Omega, m1, m2, self._noise_var, out, xn, tmp,
-                qbuf, cbuf)
-            if status == 0:
-                if self._m_floor is not None:
-                    m_next = max(m_next, self._m_floor)
-                discrete_state.get_mutable_vector(self._m_index).SetAtIndex(0, m_next)
-                discrete_state.get_mutable_vector(self._Q_index).SetAtIndex(0, Q_next)
-                return
+        if self._model is None:
+            m, Q = self._general_update(context, context.get_time(), None, self.observation_port.Eval(context), m, Q)
+        else:
+            X, Y = self._samples(context)
+            n, i = X.shape[0], 0
+            while i < n:
+                if self._fused:
+                    p1, p2, m1, m2 = self._model.lwpr_pair()
+                    out, xn, tmp, qbuf, cbuf = self._work
+                    if qbuf.shape[0] < max(pack_capacity(p1), pack_capacity(p2)):
+                        self._work = out, xn, tmp, qbuf, cbuf = self._model.work_buffers()
+                    taken, m, Q = lwpr_kalman_update_batch(
+                        p1, p2, X[i:], Y[i:], m, Q, self._Omega, m1, m2, self._noise_var,
+                        -math.inf if self._m_floor is None else self._m_floor, out, xn, tmp, qbuf, cbuf)
+                    i += taken
+                    if i == n:
+                        break
+                # a sample the compiled update cannot take (or no compiled update): the general path
+                t_i = context.get_time() - (n - 1 - i) * self.time_step
+                m, Q = self._general_update(context, t_i, X[i], Y[i], m, Q)
+                i += 1
+        discrete_state.get_mutable_vector(self._m_index).SetAtIndex(0, m)
+        discrete_state.get_mutable_vector(self._Q_index).SetAtIndex(0, Q)
+
+    def _general_update(self, context, t, x, y, m, Q):
+        """One update of eqs. 10-11 the Python way (with the guards of the module docstring)
+        on the sample (x, y) of time t; returns (m_next, Q_next)."""
         if self._model is None:
             g = self.g_port.Eval(context)
             h = self.h_port.Eval(context)
             var = self.variance_port.Eval(context)
         else:
-            g, h, c1, c2 = self._model.components(self.x_port.Eval(context))
+            g, h, c1, c2 = self._model.components(x)
             var = self._model.variance_from_conf(c1, c2, m)
         # Cheap checks on the hot path (NaN fails every comparison); the
         # full diagnosis only runs when something is wrong.
         if not var.min() > 0:
             if self._var_floor is None or np.isnan(var).any():
-                self._raise_bad_inputs(context, y, g, h, var)
+                self._raise_bad_inputs(t, y, g, h, var)
             var = np.maximum(var, self._var_floor)
         m_next, Q_next = kalman_mass_update(m, Q, y, g, h, var, self._Omega)
         if not (math.isfinite(m_next) and math.isfinite(Q_next)):
-            self._raise_bad_inputs(context, y, g, h, var)
+            self._raise_bad_inputs(t, y, g, h, var)
         if self._m_floor is not None:
             m_next = max(m_next, self._m_floor)
-        discrete_state.get_mutable_vector(self._m_index).SetAtIndex(0, m_next)
-        discrete_state.get_mutable_vector(self._Q_index).SetAtIndex(0, Q_next)
+        return m_next, Q_next
 
-    def _raise_bad_inputs(self, context, y, g, h, var):
-        where = f"KalmanMassEstimator at t={context.get_time()}"
+    def _raise_bad_inputs(self, t, y, g, h, var):
+        where = f"KalmanMassEstimator at t={t}"
         for name, arr in (("observation", y), ("g", g), ("h", h),
                           ("variance", var)):
             if np.isnan(arr).any() or (name != "variance"

@@ -23,9 +23,16 @@ begin after 3 time constants of samples) before the update; F = m b is linear in
 while the noise of a measured acceleration in b (a regression on a noisy regressor is
 biased towards zero) is averaged.
 
+Multi-rate (``period_steps`` N > 1): the update runs every N dt on the N samples since the
+last one, read from one ``samples`` input (N 14, newest first, each [x, s];
+systems/sample_buffer.py keeps them in C++) instead of ``x`` and ``s``: the per-step
+filter's N updates in turn in one callback (the pads' kinematics per sample, the Context
+read and written once), so the state at t_k (k a multiple of N) is the per-step filter's.
+
 Ports:
     inputs:   x      (9)  measured q, v, vdot of the arm's completed step
               s      (5)  the tactile readings at its end [m]
+              (samples (N 14) instead of both, with ``period_steps`` N > 1)
     outputs:  mass            (1)  from state
               mass_variance   (1)  from state
               external_force  (3)  [N], world frame, from state
@@ -41,6 +48,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_tactile.config import KalmanConfig
 from drake_tactile.systems.kalman import MassPrior, kalman_mass_update
+from drake_tactile.systems.sample_buffer import SampleLayout
 from drake_tactile.tactile_physics import TactilePhysics, mass_force_update
 
 
@@ -60,8 +68,12 @@ class TactilePhysicsMassEstimator(LeafSystem):
     def __init__(self, physics: TactilePhysics, *, time_step: float = 1e-3, m0: float = KalmanConfig.m0,
                  Q0: float = KalmanConfig.Q0, Omega: float = KalmanConfig.Omega, skip_first: bool = True,
                  m_floor: float | None = None, estimate_external_force: bool = False, force_std0: float = 1.0,
-                 force_Omega: float = 1e-8, prefilter_hz: float = 0.0):
+                 force_Omega: float = 1e-8, prefilter_hz: float = 0.0, period_steps: int = 1):
         super().__init__()
+        if int(period_steps) != period_steps or period_steps < 1:
+            raise ValueError(f"period_steps must be an integer >= 1, got {period_steps}")
+        self.period_steps = int(period_steps)
+        self.layout = SampleLayout((("x", 9), ("s", len(physics.N))), self.period_steps)
         if not (np.isfinite(time_step) and time_step > 0):
             raise ValueError(f"time_step must be > 0, got {time_step}")
         if not (np.isfinite(m0) and np.isfinite(Q0) and Q0 > 0 and np.isfinite(Omega) and Omega >= 0):
@@ -82,15 +94,20 @@ class TactilePhysicsMassEstimator(LeafSystem):
         self._z_Omega = np.array([self._Omega] + [float(force_Omega)] * 3)
         self._P0 = np.diag([float(Q0)] + [float(force_std0) ** 2] * 3)
 
-        self.x_port = self.DeclareVectorInputPort("x", 9)
-        self.s_port = self.DeclareVectorInputPort("s", len(physics.N))
+        self.x_port = self.s_port = self.samples_port = None
+        if self.period_steps > 1:
+            self.samples_port = self.DeclareVectorInputPort("samples", self.layout.size)
+        else:
+            self.x_port = self.DeclareVectorInputPort("x", 9)
+            self.s_port = self.DeclareVectorInputPort("s", len(physics.N))
         self._m_index = self.DeclareDiscreteState(np.array([float(m0)]))
         self._Q_index = self.DeclareDiscreteState(np.array([float(Q0)]))
         self._F_index = self.DeclareDiscreteState(np.zeros(3))
         self._P_index = self.DeclareDiscreteState(self._P0.ravel()) if self._joint else None
         # Prefilter memory: [F (3), b (3), samples seen (1)].
         self._pf_index = self.DeclareDiscreteState(np.zeros(7)) if self._pf_a is not None else None
-        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self.time_step, offset_sec=0.0, update=self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self.period_steps * self.time_step, offset_sec=0.0,
+                                                update=self._update)
         self.mass_port = self.DeclareStateOutputPort("mass", self._m_index)
         self.mass_variance_port = self.DeclareStateOutputPort("mass_variance", self._Q_index)
         self.external_force_port = self.DeclareStateOutputPort("external_force", self._F_index)
@@ -111,33 +128,49 @@ class TactilePhysicsMassEstimator(LeafSystem):
     def _update(self, context, discrete_state):
         if self._skip_first and context.get_time() < 0.5 * self.time_step:
             return
-        x = self.x_port.Eval(context)
-        s = self.s_port.Eval(context)
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(s))):
-            raise RuntimeError(f"TactilePhysicsMassEstimator at t={context.get_time()}: non-finite input x={x}, s={s}")
-        F, b, R_WG = self.physics.net_force(x, s)
-        if self._pf_a is not None:
-            memory = context.get_discrete_state(self._pf_index).get_value()
-            u = np.concatenate([F, b])
-            f = u if memory[6] == 0.0 else self._pf_a * memory[:6] + (1.0 - self._pf_a) * u
-            discrete_state.get_mutable_vector(self._pf_index).SetFromVector(np.append(f, memory[6] + 1.0))
-            if memory[6] + 1.0 < self._pf_warmup:
-                return  # the filter still remembers its first samples: no update yet
-            F, b = f[:3], f[3:]
-        y, h = self.physics.L_inv @ F, self.physics.L_inv @ b
+        if self.samples_port is None:
+            X, S = self.x_port.Eval(context)[None, :], self.s_port.Eval(context)[None, :]
+        else:
+            parts = self.layout.unpack(self.samples_port.Eval(context))
+            X, S = parts["x"], parts["s"]
         m = context.get_discrete_state(self._m_index).GetAtIndex(0)
         Q = context.get_discrete_state(self._Q_index).GetAtIndex(0)
+        memory = None if self._pf_a is None else context.get_discrete_state(self._pf_index).get_value()
         if self._joint:
             P = context.get_discrete_state(self._P_index).get_value().reshape(4, 4)
-            z = np.concatenate([[m], context.get_discrete_state(self._F_index).get_value()])
-            z, P = mass_force_update(z, P, F, b, R_WG, self.physics.force_cov, self._z_Omega)
-            m_next, Q_next, F_ext = z[0], P[0, 0], z[1:]
+            F_ext = context.get_discrete_state(self._F_index).get_value()
+        updated = False
+        n = X.shape[0]
+        for i in range(n):
+            x, s = X[i], S[i]
+            if not (np.all(np.isfinite(x)) and np.all(np.isfinite(s))):
+                t = context.get_time() - (n - 1 - i) * self.time_step
+                raise RuntimeError(f"TactilePhysicsMassEstimator at t={t}: non-finite input x={x}, s={s}")
+            F, b, R_WG = self.physics.net_force(x, s)
+            if memory is not None:
+                u = np.concatenate([F, b])
+                f = u if memory[6] == 0.0 else self._pf_a * memory[:6] + (1.0 - self._pf_a) * u
+                memory = np.append(f, memory[6] + 1.0)
+                if memory[6] < self._pf_warmup:
+                    continue  # the filter still remembers its first samples: no update yet
+                F, b = f[:3], f[3:]
+            y, h = self.physics.L_inv @ F, self.physics.L_inv @ b
+            if self._joint:
+                z = np.concatenate([[m], F_ext])
+                z, P = mass_force_update(z, P, F, b, R_WG, self.physics.force_cov, self._z_Omega)
+                m_next, Q_next, F_ext = z[0], P[0, 0], z[1:]
+            else:
+                m_next, Q_next = kalman_mass_update(m, Q, y, np.zeros(3), h, np.ones(3), self._Omega)
+                F_ext = R_WG @ (F - m_next * b)
+            if self._m_floor is not None:
+                m_next = max(m_next, self._m_floor)
+            m, Q, updated = m_next, Q_next, True
+        if memory is not None:
+            discrete_state.get_mutable_vector(self._pf_index).SetFromVector(memory)
+        if not updated:
+            return  # no sample past the prefilter's warm-up: the estimate stays
+        if self._joint:
             discrete_state.get_mutable_vector(self._P_index).SetFromVector(P.ravel())
-        else:
-            m_next, Q_next = kalman_mass_update(m, Q, y, np.zeros(3), h, np.ones(3), self._Omega)
-            F_ext = R_WG @ (F - m_next * b)
-        if self._m_floor is not None:
-            m_next = max(m_next, self._m_floor)
-        discrete_state.get_mutable_vector(self._m_index).SetAtIndex(0, m_next)
-        discrete_state.get_mutable_vector(self._Q_index).SetAtIndex(0, Q_next)
+        discrete_state.get_mutable_vector(self._m_index).SetAtIndex(0, m)
+        discrete_state.get_mutable_vector(self._Q_index).SetAtIndex(0, Q)
         discrete_state.get_mutable_vector(self._F_index).SetFromVector(F_ext)

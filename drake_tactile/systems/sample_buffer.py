@@ -1,0 +1,112 @@
+"""The samples an estimator has not yet seen, buffered in Drake's C++ primitives.
+
+A multi-rate estimator runs its update every N plant steps, at t_k = k dt with k a
+multiple of N, on the N samples u_{k-N+1}, ..., u_k of its inputs since its last update.
+:func:`make_sample_buffer` keeps them: a ``Multiplexer`` stacks the named inputs into one
+sample u (n), and a discrete ``LinearSystem`` of period dt, a shift register with state
+[u_{k-1}; ...; u_{k-N+1}] ((N - 1) n), outputs
+
+    samples = [u_k; u_{k-1}; ...; u_{k-N+1}]   (N n, newest first)
+
+with u_k passed straight through (the sample the estimator's own update at t_k would read
+from its inputs). Its update runs on the plant's grid (period dt, offset 0), so at t_k the
+register holds the samples of the N - 1 steps before, exactly those a per-step estimator
+would have read; at the start of a trial it holds zeros (the samples of the steps before
+t = 0, which a filter that skips its update at t = 0 never uses). No Python runs per step.
+
+:class:`SampleLayout` names the parts of one sample and unpacks a ``samples`` vector into
+one array a part, oldest sample first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LinearSystem, Multiplexer, PassThrough
+
+
+@dataclass(frozen=True)
+class SampleLayout:
+    """The named parts of one sample, in order, and the number of samples N."""
+
+    sizes: tuple
+    """((name, size), ...): the parts of one sample, in the order they are stacked."""
+    n_samples: int
+
+    def __post_init__(self):
+        if int(self.n_samples) < 1:
+            raise ValueError(f"n_samples must be >= 1, got {self.n_samples}")
+        if not self.sizes or any(int(size) < 1 for _, size in self.sizes):
+            raise ValueError(f"every part needs a size >= 1, got {self.sizes}")
+
+    @property
+    def sample_size(self) -> int:
+        return sum(int(size) for _, size in self.sizes)
+
+    @property
+    def size(self) -> int:
+        return self.sample_size * int(self.n_samples)
+
+    def unpack(self, samples) -> dict:
+        """``samples`` (N n, newest first) -> {name: (N, size) array, oldest sample first}."""
+        U = np.asarray(samples, dtype=float).reshape(int(self.n_samples), self.sample_size)[::-1]
+        out, start = {}, 0
+        for name, size in self.sizes:
+            out[name] = np.ascontiguousarray(U[:, start:start + int(size)])
+            start += int(size)
+        return out
+
+
+def shift_register(sample_size: int, n_samples: int, time_step: float) -> LinearSystem:
+    """The discrete ``LinearSystem`` x+ = A x + B u, y = C x + D u of the module docstring:
+    state the last N - 1 samples, output [u; x] (N samples, newest first)."""
+    n, m = int(sample_size), (int(n_samples) - 1) * int(sample_size)
+    if m < 1:
+        raise ValueError("a shift register needs n_samples >= 2")
+    A = np.zeros((m, m))
+    A[n:, :m - n] = np.eye(m - n)
+    B = np.zeros((m, n))
+    B[:n] = np.eye(n)
+    C = np.vstack([np.zeros((n, m)), np.eye(m)])
+    D = np.vstack([np.eye(n), np.zeros((m, n))])
+    return LinearSystem(A, B, C, D, float(time_step))
+
+
+def make_sample_buffer(layout: SampleLayout, time_step: float):
+    """A ``Diagram`` with one input port per part of ``layout`` (named as the part) and
+    output ``samples`` (``layout.size``), the last ``layout.n_samples`` samples, newest first
+    (module docstring). With N = 1 it is the stacked current sample."""
+    if not (np.isfinite(time_step) and time_step > 0):
+        raise ValueError(f"time_step must be > 0, got {time_step}")
+    builder = DiagramBuilder()
+    stack = builder.AddNamedSystem("stack", Multiplexer([int(size) for _, size in layout.sizes]))
+    for i, (name, size) in enumerate(layout.sizes):
+        builder.ExportInput(stack.get_input_port(i), name)
+    if int(layout.n_samples) == 1:
+        out = builder.AddNamedSystem("samples", PassThrough(layout.sample_size))
+    else:
+        out = builder.AddNamedSystem("shift_register", shift_register(layout.sample_size, layout.n_samples,
+                                                                       time_step))
+    builder.Connect(stack.get_output_port(0), out.get_input_port(0))
+    builder.ExportOutput(out.get_output_port(0), "samples")
+    diagram = builder.Build()
+    diagram.set_name(f"sample_buffer_{int(layout.n_samples)}")
+    return diagram
+
+
+def check_grid(n_samples: int, time_step: float, n_steps: int) -> None:
+    """Raises ValueError unless every update time of a period N dt (m N dt, as Drake computes
+    a periodic event's times) equals the plant's step time (m N) dt over ``n_steps`` steps:
+    an update one rounding error off the plant's grid would fire apart from the plant's
+    step and read the wrong sample (e.g. N = 25 at dt = 1 ms misses 82 of the first 480)."""
+    N, dt = int(n_samples), float(time_step)
+    period = N * dt
+    m = np.arange(1, int(n_steps) // N + 2, dtype=float)
+    bad = np.flatnonzero(m * period != (m * N) * dt)
+    if bad.size:
+        ok = [n for n in (1, 2, 4, 5, 8, 10, 16, 20, 32, 40, 64) if not np.any(
+            np.arange(1, int(n_steps) // n + 2) * (n * dt) != np.arange(1, int(n_steps) // n + 2) * n * dt)]
+        raise ValueError(f"estimator_period_steps {N} puts {bad.size} of its update times off the plant's "
+                         f"{dt} s grid (first at step {int(m[bad[0]]) * N}); choose one of {ok}")
