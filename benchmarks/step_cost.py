@@ -3,6 +3,7 @@
 
     python benchmarks/step_cost.py [--task ball] [--steps 2000] [--repeats 5]
     python benchmarks/step_cost.py --strategies dynamics,tactile --set control.estimator=linearized
+    python benchmarks/step_cost.py --period-steps 5,10,20     # the estimators at several N too
     DRAKE_TACTILE_ALLOCATOR=tcmalloc python benchmarks/step_cost.py --plant-only
 
 Every diagram advances in 1 ms chunks with the mass schedule applied between chunks, as a
@@ -21,6 +22,7 @@ if __name__ == "__main__":
     preload_fast_allocator()  # re-executes on a faster malloc if one is installed, before the heavy imports
 
 import argparse
+import copy
 import json
 import time
 
@@ -38,6 +40,7 @@ from drake_tactile.scene import build_scene, set_object_mass, settled_state
 from drake_tactile.simulation import run_trial
 from drake_tactile.station import make_station
 from drake_tactile.rig import build_rig, reset_rig
+from drake_tactile.strategies import check_strategy
 from drake_tactile.trajectories import joint_trajectory
 
 
@@ -85,6 +88,9 @@ def main() -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="config override, e.g. control.estimator=linearized (repeatable)")
     p.add_argument("--strategies", help="comma-separated subset (default: all of the task's)")
+    p.add_argument("--period-steps", metavar="N1,N2,...",
+                   help="also time every estimating strategy at each of these control.estimator_period_steps "
+                        "(rows 'strategy@N'), in the same interleaved rounds")
     p.add_argument("--plant-only", action="store_true",
                    help="only the bare plant and the station (no maps needed), e.g. to compare allocators "
                         "or to profile the plant: perf record python benchmarks/step_cost.py --plant-only")
@@ -124,20 +130,27 @@ def main() -> None:
 
     subjects["station_alone"] = (reset_station, lambda steps: run_trial(
         station_sim, station, steps, lambda k, t: masses[k]))
-    for strategy in cfg.strategies:
-        rig = build_rig(strategy, cfg, jt, models)
-        subjects[strategy] = (lambda rig=rig: reset_rig(rig, cfg, masses[0], seed=0),
-                              lambda steps, rig=rig: run_trial(rig.simulator, rig.station, steps,
-                                                               lambda k, t: masses[k]))
+    variants = [(strategy, strategy, cfg) for strategy in cfg.strategies]
+    for N in ([int(x) for x in args.period_steps.split(",")] if args.period_steps else []):
+        cfg_n = copy.deepcopy(cfg)
+        cfg_n.control.estimator_period_steps = N
+        variants += [(f"{s}@{N}", s, cfg_n) for s in cfg.strategies if check_strategy(s).estimates_mass]
+    for name, strategy, cfg_v in variants:
+        rig = build_rig(strategy, cfg_v, jt, models)
+        subjects[name] = (lambda rig=rig, cfg_v=cfg_v: reset_rig(rig, cfg_v, masses[0], seed=0),
+                          lambda steps, rig=rig: run_trial(rig.simulator, rig.station, steps,
+                                                           lambda k, t: masses[k]))
     results = _time_interleaved(subjects, n, args.repeats)
     base = results["plant_alone"]
     allocator = active_allocator()
     print(f"allocator: {allocator} (DRAKE_TACTILE_ALLOCATOR=system for glibc's)")
-    print(f"{'diagram':>14} {'us/step':>9} {'added us/step':>14} {'x plant':>8}")
+    print(f"bare plant: {base:.1f} us a step (every figure below is from the same run)")
+    print(f"{'diagram':>22} {'us/step':>9} {'added us/step':>14} {'added / plant':>14}")
     for k, v in results.items():
-        print(f"{k:>14} {v:9.1f} {v - base:14.1f} {v / base:8.2f}")
-    print(json.dumps({"task": cfg.task, "steps": n, "allocator": allocator, "us_per_step": results,
-                      "added_us_per_step": {k: v - base for k, v in results.items()}}))
+        print(f"{k:>22} {v:9.1f} {v - base:14.1f} {(v - base) / base:14.2f}")
+    print(json.dumps({"task": cfg.task, "steps": n, "allocator": allocator, "bare_plant_us_per_step": base,
+                      "us_per_step": results, "added_us_per_step": {k: v - base for k, v in results.items()},
+                      "added_over_plant": {k: (v - base) / base for k, v in results.items()}}))
 
 
 if __name__ == "__main__":

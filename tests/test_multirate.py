@@ -19,7 +19,7 @@ from drake_tactile.simulation import run_trial
 from drake_tactile.strategies import Models
 from drake_tactile.systems.inertial_estimator import InertialParameterEstimator, InertialPrior, DEFAULT_THETA_STD
 from drake_tactile.systems.kalman import KalmanMassEstimator, MassPrior
-from drake_tactile.systems.sample_buffer import SampleLayout, check_grid, make_sample_buffer
+from drake_tactile.systems.sample_buffer import START_STEPS, SampleLayout, check_grid, make_sample_buffer
 from drake_tactile.systems.tactile_mass import TactilePhysicsMassEstimator
 from drake_tactile.inertial import sphere_pi, theta_from_pi
 from drake_tactile.trajectories import joint_trajectory
@@ -109,7 +109,8 @@ def _step_batched(est, context, samples_oldest_first, k):
     """One update of a batched estimator at t_k on samples k-N+1 .. k (rows, oldest first)."""
     est.samples_port.FixValue(context, np.asarray(samples_oldest_first)[::-1].ravel())
     context.SetTime(k * DT)
-    update = est.EvalUniquePeriodicDiscreteUpdate(context)
+    update = est.AllocateDiscreteVariables()
+    est.CalcForcedDiscreteVariableUpdate(context, update)
     for i in range(update.num_groups()):
         context.SetDiscreteState(i, update.get_vector(i).value())
 
@@ -123,7 +124,9 @@ def test_batched_kalman_equals_the_closed_form():
     m0, Q0 = 0.01, 1e-2
     kalman = KalmanMassEstimator(3, m0=m0, Q0=Q0, Omega=0.0, observation_model=model, period_steps=N)
     context = kalman.CreateDefaultContext()
-    _step_batched(kalman, context, np.hstack([np.zeros((N, 2)), ys]), N)
+    # an update at step 2N after one at step N: it takes the N samples since
+    context.SetDiscreteState(2, [float(N)])
+    _step_batched(kalman, context, np.hstack([np.zeros((N, 2)), ys]), 2 * N)
     w = model.h / model.var
     info = 1 / Q0 + N * float(w @ model.h)
     m_expected = (m0 / Q0 + sum(float(w @ (y - model.g)) for y in ys)) / info
@@ -146,21 +149,25 @@ def _lwpr_model():
 def test_batched_lwpr_kalman_equals_n_sequential_updates_bit_for_bit(N):
     model = _lwpr_model()
     rng = np.random.default_rng(7)
-    n = 6 * N
+    n = START_STEPS + 6 * N
     xs = rng.uniform(-1.0, 1.0, size=(n + 1, 4))
-    xs[N + 1] = 50.0  # one sample far outside the data (no RF: conf 1e20) inside a batch
+    xs[START_STEPS + N + 1] = 50.0  # one sample far outside the data (no RF: conf 1e20) inside a batch
     ys = np.array([model.predict(x, 0.02) for x in xs]) + 1e-2 * rng.normal(size=(n + 1, 3))
     per_step = KalmanMassEstimator(3, observation_model=model, m0=0.01, Q0=1e-2, Omega=1e-9, m_floor=0.0)
     batched = KalmanMassEstimator(3, observation_model=model, m0=0.01, Q0=1e-2, Omega=1e-9, m_floor=0.0,
                                   period_steps=N)
     assert batched._fused
     c1, c2 = per_step.CreateDefaultContext(), batched.CreateDefaultContext()
+    updates = [k for k in range(1, n + 1) if k < batched._rate.start_steps or k % N == 0]
     for k in range(1, n + 1):
         _step_per_step(per_step, c1, xs[k], ys[k], k)
-        if k % N == 0:
-            _step_batched(batched, c2, np.hstack([xs[k - N + 1:k + 1], ys[k - N + 1:k + 1]]), k)
+        if k in updates:
+            # the buffer's N samples, oldest first (zeros before the trial's start)
+            window = np.array([np.concatenate([xs[j], ys[j]]) if j >= 0 else np.zeros(7) for j in range(k - N + 1, k + 1)])
+            _step_batched(batched, c2, window, k)
             for port in ("mass", "mass_variance"):
                 assert per_step.GetOutputPort(port).Eval(c1)[0] == batched.GetOutputPort(port).Eval(c2)[0]
+    assert batched._rate.start_steps == START_STEPS and len(updates) == START_STEPS - 1 + (n // N - (START_STEPS - 1) // N)
 
 
 def _replay_rig(strategy, task, N, sensing="ideal", steps=240):
@@ -184,6 +191,7 @@ def _replay_rig(strategy, task, N, sensing="ideal", steps=240):
     run_trial(rig.simulator, rig.station, steps, lambda k, t: masses[k])
     est = rig.diagram.GetSubsystemByName("inertial_ekf" if strategy == "inertial" else "tactile_physics_kalman")
     assert est.period_steps == N
+    est = est._rate
     logs = {name: logger.FindLog(rig.simulator.get_context()).data().T for name, logger in rig.loggers.items()}
     # The logger's publish at t_j sees the station's outputs between the updates at t_{j-1}
     # and t_j: row j is the sample the estimator's update at t_j reads.
@@ -218,7 +226,7 @@ def _replay_rig(strategy, task, N, sensing="ideal", steps=240):
         update = ref.EvalUniquePeriodicDiscreteUpdate(context)
         for i in range(update.num_groups()):
             context.SetDiscreteState(i, update.get_vector(i).value())
-        if k % N == 0:
+        if k < est.start_steps or k % N == 0:  # the rig's updates: one by one at the start, then every N
             replayed.append(ref.mass_port.Eval(context)[0])
             logged.append(m_log[k + 1])  # the estimate after the update at t_k, logged at t_{k+1}
     return np.array(logged), np.array(replayed)
@@ -230,6 +238,8 @@ def test_rig_estimate_is_the_per_step_filter_on_the_buffered_samples(strategy, s
     # produced (as logged), in order, on the plant's grid: the estimate at every update
     # instant is the per-step filter's on those samples, bit for bit.
     logged, replayed = _replay_rig(strategy, "ball", 8, sensing)
-    assert len(logged) == 29
+    # 10 Hz prefilter: a warm-up of ceil(3 / (2 pi 10 Hz 1 ms)) = 48 samples, then START_STEPS one by one
+    first = 48 + START_STEPS - 1
+    assert len(logged) == first + (239 // 8 - first // 8)
     assert np.array_equal(logged, replayed)
     assert np.ptp(logged) > 0  # the estimate moved (past the prefilter's warm-up)

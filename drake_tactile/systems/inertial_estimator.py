@@ -32,9 +32,11 @@ correlated over ~1/(2 pi f): the information of the raw samples, roughly).
 Multi-rate (``period_steps`` N > 1): the update runs every N dt on the N samples since the
 last one, read from one ``samples`` input (N 12, newest first, each [x, tau];
 systems/sample_buffer.py keeps them in C++) instead of ``x`` and ``tau``: the per-step
-filter's N updates in turn in one callback (the regressor's Drake kinematics per sample,
-the compiled EKF update per sample, the Context read and written once), so the state at
-t_k (k a multiple of N) is the per-step filter's at t_k, and holds between updates.
+filter's updates on the samples since the last update in turn, in one callback (the
+regressor's Drake kinematics per sample, the compiled EKF update per sample, the Context
+read and written once), so at every update the state is the per-step filter's, and it holds
+between updates. The prefilter's warm-up and the first N steps after it update one by one
+(:class:`~drake_tactile.systems.sample_buffer.MultiRateUpdates`).
 
 Ports:
     inputs:   x     (9)   measured q, v, vdot of the arm's completed step (the step
@@ -79,7 +81,7 @@ from drake_tactile import _grasp_kernels as _kernels
 from drake_tactile.config import SceneConfig
 from drake_tactile.inertial import pi_from_theta, sphere_pi, theta_from_pi
 from drake_tactile.payload_regressor import PayloadRegressor
-from drake_tactile.systems.sample_buffer import SampleLayout
+from drake_tactile.systems.sample_buffer import MultiRateUpdates, SampleLayout
 
 DEFAULT_THETA_STD = np.array([1.0, 0.5, 0.5, 0.5, 0.005, 0.005, 0.005, 0.01, 0.01, 0.01])
 """Prior std of theta: alpha and d_i (dimensionless: a factor e^(2 std) on the mass, e^std
@@ -222,8 +224,8 @@ class InertialParameterEstimator(LeafSystem):
         self._mass_var_index = self.DeclareDiscreteState(np.array([(2.0 * pi0[0]) ** 2 * P0[0, 0]]))
         # Prefilter memory: [Y (30), tau_arm (3), tau (3), samples seen (1)].
         self._pf_index = self.DeclareDiscreteState(np.zeros(37)) if self._pf_a is not None else None
-        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self.period_steps * self.time_step, offset_sec=0.0,
-                                                update=self._update)
+        self._rate = MultiRateUpdates(self, self.time_step, self.period_steps, self._pf_warmup,
+                                      self._update, skip_first=self._skip_first)
         self.pi_port = self.DeclareStateOutputPort("pi", self._pi_index)
         self.mass_port = self.DeclareStateOutputPort("mass", self._mass_index)
         self.theta_port = self.DeclareStateOutputPort("theta", self._theta_index)
@@ -253,6 +255,7 @@ class InertialParameterEstimator(LeafSystem):
         context.get_mutable_discrete_state(self._mass_var_index).SetAtIndex(0, (2.0 * pi0[0]) ** 2 * P0[0, 0])
         if self._pf_index is not None:
             context.get_mutable_discrete_state(self._pf_index).SetFromVector(np.zeros(37))
+        self._rate.reset(context)
 
     def _update(self, context, discrete_state):
         if self._skip_first and context.get_time() < 0.5 * self.time_step:
@@ -262,6 +265,8 @@ class InertialParameterEstimator(LeafSystem):
         else:
             parts = self.layout.unpack(self.samples_port.Eval(context))
             X, TAU = parts["x"], parts["tau"]
+            rows = self._rate.new_rows(context, discrete_state, X.shape[0])
+            X, TAU = X[rows], TAU[rows]
         theta = context.get_discrete_state(self._theta_index).get_value()
         P = context.get_discrete_state(self._P_index).get_value().reshape(10, 10)
         memory = None if self._pf_a is None else context.get_discrete_state(self._pf_index).get_value()

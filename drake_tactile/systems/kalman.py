@@ -48,9 +48,10 @@ Multi-rate (``period_steps`` N > 1, with an ``observation_model``): the update r
 N dt on the N samples since the last one, read from one ``samples`` input (N (n_in + n_obs),
 newest first; each sample [x, observation]; systems/sample_buffer.py's
 :func:`~drake_tactile.systems.sample_buffer.make_sample_buffer` keeps them in C++) instead
-of ``x`` and ``observation``: the N updates of the per-step filter in turn, one compiled
-call (:func:`lwpr_kalman_update_batch`), so at t_k = k dt (k a multiple of N) the state is
-the per-step filter's at t_k; between updates it holds, up to N - 1 steps old.
+of ``x`` and ``observation``: the updates of the per-step filter on the samples since the
+last update in turn, one compiled call (:func:`lwpr_kalman_update_batch`), so at every
+update the state is the per-step filter's; between updates it holds, up to N - 1 steps old.
+The first N steps update one by one (:class:`~drake_tactile.systems.sample_buffer.MultiRateUpdates`).
 
 Guards: a NaN input, an infinite observation, g or h, or a non-finite
 result raises RuntimeError; a variance <= 0 raises RuntimeError unless
@@ -69,8 +70,9 @@ from numba import njit
 from pydrake.systems.framework import LeafSystem
 
 from drake_tactile.linear_in_mass import pair_components_into
+from drake_tactile.lwpr._packed import predict_batch_packed
 from drake_tactile.lwpr.predictor import pack_capacity
-from drake_tactile.systems.sample_buffer import SampleLayout
+from drake_tactile.systems.sample_buffer import MultiRateUpdates, SampleLayout
 
 
 from drake_tactile.config import KalmanConfig  # noqa: E402  (re-exported)
@@ -136,6 +138,47 @@ def lwpr_kalman_update_batch(p1, p2, X, Y, m, Q, Omega, m1, m2, noise_var, m_flo
         m = max(m_next, m_floor)
         Q = Q_next
     return X.shape[0], m, Q
+
+
+@njit(cache=True)
+def lwpr_kalman_update_window(p1, p2, X, Y, m, Q, Omega, m1, m2, noise_var, m_floor):
+    """:func:`lwpr_kalman_update_batch` with the predictions of all samples first, by the
+    batched packed scan (``predict_batch_packed``: each RF's data read once for the window,
+    per sample the numbers of ``predict_one_packed_into`` bit for bit), then the updates in
+    turn with the same operations: the same (i, m, Q). The multi-rate filter's update."""
+    n, n_out = Y.shape
+    Y1, C1 = np.empty((n, n_out)), np.empty((n, n_out))
+    Y2, C2 = np.empty((n, n_out)), np.empty((n, n_out))
+    if predict_batch_packed(p1[0], p1[1], p1[2], p1[3], p1[4], p1[5], p1[6], p1[7], X, True, Y1, C1) >= 0:
+        return 0, m, Q
+    if predict_batch_packed(p2[0], p2[1], p2[2], p2[3], p2[4], p2[5], p2[6], p2[7], X, True, Y2, C2) >= 0:
+        return 0, m, Q
+    d = m2 - m1
+    g, h, w, r = np.empty(n_out), np.empty(n_out), np.empty(n_out), np.empty(n_out)
+    for i in range(n):
+        lam = (m - m1) / (m2 - m1)
+        for j in range(n_out):
+            h[j] = (Y2[i, j] - Y1[i, j]) / d
+            g[j] = Y1[i, j] - m1 * h[j]
+            a = (1.0 - lam) * C1[i, j]
+            b = lam * C2[i, j]
+            v = a * a + b * b + noise_var[j]
+            if not v > 0.0:
+                return i, m, Q
+            w[j] = h[j] / v
+            r[j] = Y[i, j] - g[j]
+        P = Q + Omega
+        info = 1.0 / P + np.dot(w, h)
+        m_next = (np.dot(w, r) + m / P) / info
+        Q_next = 1.0 / info
+        if not (math.isfinite(m_next) and math.isfinite(Q_next)):
+            return i, m, Q
+        for j in range(n_out):
+            if not (math.isfinite(Y[i, j]) and math.isfinite(g[j]) and math.isfinite(h[j])):
+                return i, m, Q
+        m = max(m_next, m_floor)
+        Q = Q_next
+    return n, m, Q
 
 
 @dataclass(frozen=True)
@@ -234,8 +277,8 @@ class KalmanMassEstimator(LeafSystem):
         # 5000 steps the filter then ran just after the plant step and took the wrong
         # sample). skip_first makes the t = 0 update a no-op instead.
         self._skip_first = bool(skip_first)
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self.period_steps * self.time_step, offset_sec=0.0, update=self._update)
+        self._rate = MultiRateUpdates(self, self.time_step, self.period_steps, 0, self._update,
+                                      skip_first=self._skip_first)
 
         self.mass_port = self.DeclareStateOutputPort("mass", self._m_index)
         self.mass_variance_port = self.DeclareStateOutputPort(
@@ -245,6 +288,7 @@ class KalmanMassEstimator(LeafSystem):
         """Overwrite [m, Q] in a context (this system's) with ``prior`` (a new trial's)."""
         context.get_mutable_discrete_state(self._m_index).SetAtIndex(0, float(prior.m0))
         context.get_mutable_discrete_state(self._Q_index).SetAtIndex(0, float(prior.Q0))
+        self._rate.reset(context)
 
     def _samples(self, context):
         """(X (N, n_in), Y (N, n_obs)), oldest sample first."""
@@ -262,6 +306,8 @@ class KalmanMassEstimator(LeafSystem):
             m, Q = self._general_update(context, context.get_time(), None, self.observation_port.Eval(context), m, Q)
         else:
             X, Y = self._samples(context)
+            rows = self._rate.new_rows(context, discrete_state, X.shape[0])
+            X, Y = X[rows], Y[rows]
             n, i = X.shape[0], 0
             while i < n:
                 if self._fused:
@@ -269,9 +315,15 @@ class KalmanMassEstimator(LeafSystem):
                     out, xn, tmp, qbuf, cbuf = self._work
                     if qbuf.shape[0] < max(pack_capacity(p1), pack_capacity(p2)):
                         self._work = out, xn, tmp, qbuf, cbuf = self._model.work_buffers()
-                    taken, m, Q = lwpr_kalman_update_batch(
-                        p1, p2, X[i:], Y[i:], m, Q, self._Omega, m1, m2, self._noise_var,
-                        -math.inf if self._m_floor is None else self._m_floor, out, xn, tmp, qbuf, cbuf)
+                    m_floor = -math.inf if self._m_floor is None else self._m_floor
+                    if self.samples_port is None:
+                        taken, m, Q = lwpr_kalman_update_batch(
+                            p1, p2, X[i:], Y[i:], m, Q, self._Omega, m1, m2, self._noise_var, m_floor, out, xn,
+                            tmp, qbuf, cbuf)
+                    else:
+                        taken, m, Q = lwpr_kalman_update_window(
+                            p1, p2, np.ascontiguousarray(X[i:]), np.ascontiguousarray(Y[i:]), m, Q, self._Omega,
+                            m1, m2, self._noise_var, m_floor)
                     i += taken
                     if i == n:
                         break

@@ -96,6 +96,77 @@ def make_sample_buffer(layout: SampleLayout, time_step: float):
     return diagram
 
 
+ONE_SHOT_PERIOD = 1e9
+"""[s] the period of an event meant to fire once (its offset): longer than any trial."""
+
+START_STEPS = 50
+"""Steps a multi-rate estimator runs at the full rate after its own warm-up: 5x the slowest
+settling time of the per-step estimators on the validation trajectories (mass_settle_s at
+N = 1: 4 ms for dynamics, tactile and tactile_physics, 10 ms for inertial; ball eight 0.925,
+results/validation/ball_period), so the first estimates, which move the most, are not held."""
+
+
+class MultiRateUpdates:
+    """The update events and bookkeeping of an estimator that runs every N plant steps.
+
+    Declared on ``system`` (a LeafSystem, in its ``__init__``): one periodic discrete update
+    of period N dt at offset 0 (the plant's grid), and, for the first ``warmup_steps`` +
+    max(N, :data:`START_STEPS`) steps, one event at each other step t_j = j dt (a periodic
+    event of a period longer than any trial: it fires once, at its offset j dt, the very
+    double the plant's step time is). So the estimator runs at the full rate while it starts
+    (its own warm-up, e.g. a prefilter's, then its first estimates, which move the most: a
+    prior held for N steps at the start of a trial kicks a low-gain loop off its path) and
+    every N steps after. A discrete state
+    holds the last step whose sample was taken; each update takes the samples since, the
+    newest of the buffered N (:meth:`new_rows`). With N = 1 it declares the one per-step
+    event and no state."""
+
+    def __init__(self, system, time_step: float, period_steps: int, warmup_steps: int, update,
+                 skip_first: bool = True):
+        N = int(period_steps)
+        if N != period_steps or N < 1:
+            raise ValueError(f"period_steps must be an integer >= 1, got {period_steps}")
+        self.period_steps, self.time_step = N, float(time_step)
+        system.DeclarePeriodicDiscreteUpdateEvent(period_sec=N * self.time_step, offset_sec=0.0, update=update)
+        self._taken_index = None
+        if N > 1:
+            self.start_steps = int(warmup_steps) + max(N, START_STEPS)
+            for j in range(1, self.start_steps):
+                if j % N:
+                    system.DeclarePeriodicDiscreteUpdateEvent(period_sec=ONE_SHOT_PERIOD,
+                                                              offset_sec=j * self.time_step, update=update)
+            # The same update as a forced event: one update at a context's time on demand
+            # (System.CalcForcedDiscreteVariableUpdate), the periodic ones being several.
+            system.DeclareForcedDiscreteUpdateEvent(update)
+            self._first_taken = 0.0 if skip_first else -1.0
+            self._taken_index = system.DeclareDiscreteState(np.array([self._first_taken]))
+        else:
+            self.start_steps = 0
+
+    def step(self, context) -> int:
+        """The index k of the update's time t_k = k dt."""
+        return int(round(context.get_time() / self.time_step))
+
+    def new_rows(self, context, discrete_state, n_rows: int) -> slice:
+        """The rows (of ``n_rows`` samples, oldest first, the newest at this update's step)
+        not yet taken; records them as taken in ``discrete_state``."""
+        if self._taken_index is None:
+            return slice(0, n_rows)
+        k = self.step(context)
+        taken = int(context.get_discrete_state(self._taken_index).GetAtIndex(0))
+        new = k - taken
+        if not 1 <= new <= n_rows:
+            raise RuntimeError(f"update at step {k}: {new} samples since the last update at step {taken}, "
+                               f"the buffer holds {n_rows}")
+        discrete_state.get_mutable_vector(self._taken_index).SetAtIndex(0, float(k))
+        return slice(n_rows - new, n_rows)
+
+    def reset(self, context) -> None:
+        """A trial's start: no sample taken (with ``skip_first`` the t = 0 one is never used)."""
+        if self._taken_index is not None:
+            context.get_mutable_discrete_state(self._taken_index).SetAtIndex(0, self._first_taken)
+
+
 def check_grid(n_samples: int, time_step: float, n_steps: int) -> None:
     """Raises ValueError unless every update time of a period N dt (m N dt, as Drake computes
     a periodic event's times) equals the plant's step time (m N) dt over ``n_steps`` steps:

@@ -26,8 +26,10 @@ biased towards zero) is averaged.
 Multi-rate (``period_steps`` N > 1): the update runs every N dt on the N samples since the
 last one, read from one ``samples`` input (N 14, newest first, each [x, s];
 systems/sample_buffer.py keeps them in C++) instead of ``x`` and ``s``: the per-step
-filter's N updates in turn in one callback (the pads' kinematics per sample, the Context
-read and written once), so the state at t_k (k a multiple of N) is the per-step filter's.
+filter's updates on the samples since the last update in turn, in one callback (the pads'
+kinematics per sample, the Context read and written once), so at every update the state is
+the per-step filter's. The prefilter's warm-up and the first N steps after it update one by
+one (:class:`~drake_tactile.systems.sample_buffer.MultiRateUpdates`).
 
 Ports:
     inputs:   x      (9)  measured q, v, vdot of the arm's completed step
@@ -48,7 +50,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_tactile.config import KalmanConfig
 from drake_tactile.systems.kalman import MassPrior, kalman_mass_update
-from drake_tactile.systems.sample_buffer import SampleLayout
+from drake_tactile.systems.sample_buffer import MultiRateUpdates, SampleLayout
 from drake_tactile.tactile_physics import TactilePhysics, mass_force_update
 
 
@@ -106,8 +108,8 @@ class TactilePhysicsMassEstimator(LeafSystem):
         self._P_index = self.DeclareDiscreteState(self._P0.ravel()) if self._joint else None
         # Prefilter memory: [F (3), b (3), samples seen (1)].
         self._pf_index = self.DeclareDiscreteState(np.zeros(7)) if self._pf_a is not None else None
-        self.DeclarePeriodicDiscreteUpdateEvent(period_sec=self.period_steps * self.time_step, offset_sec=0.0,
-                                                update=self._update)
+        self._rate = MultiRateUpdates(self, self.time_step, self.period_steps, self._pf_warmup,
+                                      self._update, skip_first=self._skip_first)
         self.mass_port = self.DeclareStateOutputPort("mass", self._m_index)
         self.mass_variance_port = self.DeclareStateOutputPort("mass_variance", self._Q_index)
         self.external_force_port = self.DeclareStateOutputPort("external_force", self._F_index)
@@ -124,6 +126,7 @@ class TactilePhysicsMassEstimator(LeafSystem):
             P0 = self._P0.copy()
             P0[0, 0] = float(Q0)
             context.get_mutable_discrete_state(self._P_index).SetFromVector(P0.ravel())
+        self._rate.reset(context)
 
     def _update(self, context, discrete_state):
         if self._skip_first and context.get_time() < 0.5 * self.time_step:
@@ -133,6 +136,8 @@ class TactilePhysicsMassEstimator(LeafSystem):
         else:
             parts = self.layout.unpack(self.samples_port.Eval(context))
             X, S = parts["x"], parts["s"]
+            rows = self._rate.new_rows(context, discrete_state, X.shape[0])
+            X, S = X[rows], S[rows]
         m = context.get_discrete_state(self._m_index).GetAtIndex(0)
         Q = context.get_discrete_state(self._Q_index).GetAtIndex(0)
         memory = None if self._pf_a is None else context.get_discrete_state(self._pf_index).get_value()
