@@ -32,6 +32,7 @@ Mass: ``set_object_mass`` is the only place a parameter changes; a mass below
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -112,8 +113,10 @@ class Scene:
     def task(self) -> str:
         return self.config.task
 
-    @property
+    @functools.cached_property
     def grasp_frame(self):
+        """The grasp frame G (looked up once: a frame lookup by name costs microseconds and
+        the estimators ask for it every step)."""
         return self.plant.GetFrameByName(GRASP_FRAME, self.gripper)
 
     def pad_positions(self, plant_context: Context) -> np.ndarray:

@@ -191,11 +191,16 @@ def _replay_rig(strategy, task, N, sensing="ideal", steps=240):
     run_trial(rig.simulator, rig.station, steps, lambda k, t: masses[k])
     est = rig.diagram.GetSubsystemByName("inertial_ekf" if strategy == "inertial" else "tactile_physics_kalman")
     assert est.period_steps == N
-    est = est._rate
     logs = {name: logger.FindLog(rig.simulator.get_context()).data().T for name, logger in rig.loggers.items()}
     # The logger's publish at t_j sees the station's outputs between the updates at t_{j-1}
     # and t_j: row j is the sample the estimator's update at t_j reads.
     X, Y = logs["arm.sample"], logs[obs]
+    # The buffer itself, now (t = steps dt, before that step's update): the last N logged rows.
+    buffer = rig.diagram.GetSubsystemByName(f"{est.get_name()}_samples")
+    parts = est.layout.unpack(buffer.GetOutputPort("samples").Eval(buffer.GetMyContextFromRoot(rig.simulator.get_context())))
+    assert np.array_equal(parts["x"], X[steps - N + 1:steps + 1])
+    assert np.array_equal(parts["tau" if strategy == "inertial" else "s"], Y[steps - N + 1:steps + 1])
+    est = est._rate
     c, mb = cfg.control, cfg.control.model_based
     if strategy == "inertial":
         from drake_tactile.payload_regressor import PayloadRegressor

@@ -49,7 +49,7 @@ N dt on the N samples since the last one, read from one ``samples`` input (N (n_
 newest first; each sample [x, observation]; systems/sample_buffer.py's
 :func:`~drake_tactile.systems.sample_buffer.make_sample_buffer` keeps them in C++) instead
 of ``x`` and ``observation``: the updates of the per-step filter on the samples since the
-last update in turn, one compiled call (:func:`lwpr_kalman_update_batch`), so at every
+last update in turn, one compiled call (:func:`lwpr_kalman_update_window`), so at every
 update the state is the per-step filter's; between updates it holds, up to N - 1 steps old.
 The first N steps update one by one (:class:`~drake_tactile.systems.sample_buffer.MultiRateUpdates`).
 
@@ -124,28 +124,15 @@ def lwpr_kalman_update(p1, p2, x, y, m, Q, Omega, m1, m2, noise_var, out, xn, tm
 
 
 @njit(cache=True)
-def lwpr_kalman_update_batch(p1, p2, X, Y, m, Q, Omega, m1, m2, noise_var, m_floor, out, xn, tmp, qbuf, cbuf):
+def lwpr_kalman_update_window(p1, p2, X, Y, m, Q, Omega, m1, m2, noise_var, m_floor):
     """:func:`lwpr_kalman_update` on the samples X[i], Y[i] in turn (i = 0, 1, ...), each
     update's estimate clipped from below at ``m_floor`` (-inf: no clip) and fed to the next:
-    the per-step filter's updates, one call. Returns (i, m, Q): i the first sample it could
-    not take (a status != 0; X.shape[0] when all were taken) and the estimate after the
-    samples before it."""
-    for i in range(X.shape[0]):
-        status, m_next, Q_next = lwpr_kalman_update(p1, p2, X[i], Y[i], m, Q, Omega, m1, m2, noise_var, out, xn,
-                                                    tmp, qbuf, cbuf)
-        if status != 0:
-            return i, m, Q
-        m = max(m_next, m_floor)
-        Q = Q_next
-    return X.shape[0], m, Q
-
-
-@njit(cache=True)
-def lwpr_kalman_update_window(p1, p2, X, Y, m, Q, Omega, m1, m2, noise_var, m_floor):
-    """:func:`lwpr_kalman_update_batch` with the predictions of all samples first, by the
-    batched packed scan (``predict_batch_packed``: each RF's data read once for the window,
-    per sample the numbers of ``predict_one_packed_into`` bit for bit), then the updates in
-    turn with the same operations: the same (i, m, Q). The multi-rate filter's update."""
+    the per-step filter's updates, one call (the multi-rate filter's update). The samples are
+    predicted first, all at once, by the batched packed scan (``predict_batch_packed``: each
+    RF's data read once for the window, per sample the numbers of ``predict_one_packed_into``
+    bit for bit), then updated in turn with :func:`lwpr_kalman_update`'s operations. Returns
+    (i, m, Q): i the first sample it could not take (X.shape[0] when all were taken), the
+    estimate after the samples before it."""
     n, n_out = Y.shape
     Y1, C1 = np.empty((n, n_out)), np.empty((n, n_out))
     Y2, C2 = np.empty((n, n_out)), np.empty((n, n_out))
@@ -290,49 +277,52 @@ class KalmanMassEstimator(LeafSystem):
         context.get_mutable_discrete_state(self._Q_index).SetAtIndex(0, float(prior.Q0))
         self._rate.reset(context)
 
-    def _samples(self, context):
-        """(X (N, n_in), Y (N, n_obs)), oldest sample first."""
-        if self.samples_port is None:
-            return self.x_port.Eval(context)[None, :], self.observation_port.Eval(context)[None, :]
-        parts = self.layout.unpack(self.samples_port.Eval(context))
-        return parts["x"], parts["observation"]
-
     def _update(self, context, discrete_state):
         if self._skip_first and context.get_time() < 0.5 * self.time_step:
             return  # the update's output starts as a copy of the state: no change
         m = context.get_discrete_state(self._m_index).GetAtIndex(0)
         Q = context.get_discrete_state(self._Q_index).GetAtIndex(0)
+        t = context.get_time()
         if self._model is None:
-            m, Q = self._general_update(context, context.get_time(), None, self.observation_port.Eval(context), m, Q)
+            m, Q = self._general_update(context, t, None, self.observation_port.Eval(context), m, Q)
+        elif self.samples_port is None:
+            x, y = self.x_port.Eval(context), self.observation_port.Eval(context)
+            status = -1
+            if self._fused:
+                p1, p2, m1, m2 = self._pair()
+                out, xn, tmp, qbuf, cbuf = self._work
+                status, m_next, Q_next = lwpr_kalman_update(
+                    p1, p2, x, y, m, Q, self._Omega, m1, m2, self._noise_var, out, xn, tmp, qbuf, cbuf)
+            if status == 0:
+                m, Q = (m_next if self._m_floor is None else max(m_next, self._m_floor)), Q_next
+            else:
+                m, Q = self._general_update(context, t, x, y, m, Q)
         else:
-            X, Y = self._samples(context)
-            rows = self._rate.new_rows(context, discrete_state, X.shape[0])
-            X, Y = X[rows], Y[rows]
+            parts = self.layout.unpack(self.samples_port.Eval(context))
+            rows = self._rate.new_rows(context, discrete_state, self.period_steps)
+            X, Y = parts["x"][rows], parts["observation"][rows]
             n, i = X.shape[0], 0
             while i < n:
                 if self._fused:
-                    p1, p2, m1, m2 = self._model.lwpr_pair()
-                    out, xn, tmp, qbuf, cbuf = self._work
-                    if qbuf.shape[0] < max(pack_capacity(p1), pack_capacity(p2)):
-                        self._work = out, xn, tmp, qbuf, cbuf = self._model.work_buffers()
-                    m_floor = -math.inf if self._m_floor is None else self._m_floor
-                    if self.samples_port is None:
-                        taken, m, Q = lwpr_kalman_update_batch(
-                            p1, p2, X[i:], Y[i:], m, Q, self._Omega, m1, m2, self._noise_var, m_floor, out, xn,
-                            tmp, qbuf, cbuf)
-                    else:
-                        taken, m, Q = lwpr_kalman_update_window(
-                            p1, p2, np.ascontiguousarray(X[i:]), np.ascontiguousarray(Y[i:]), m, Q, self._Omega,
-                            m1, m2, self._noise_var, m_floor)
+                    p1, p2, m1, m2 = self._pair()
+                    taken, m, Q = lwpr_kalman_update_window(
+                        p1, p2, X[i:], Y[i:], m, Q, self._Omega, m1, m2, self._noise_var,
+                        -math.inf if self._m_floor is None else self._m_floor)
                     i += taken
                     if i == n:
                         break
                 # a sample the compiled update cannot take (or no compiled update): the general path
-                t_i = context.get_time() - (n - 1 - i) * self.time_step
-                m, Q = self._general_update(context, t_i, X[i], Y[i], m, Q)
+                m, Q = self._general_update(context, t - (n - 1 - i) * self.time_step, X[i], Y[i], m, Q)
                 i += 1
         discrete_state.get_mutable_vector(self._m_index).SetAtIndex(0, m)
         discrete_state.get_mutable_vector(self._Q_index).SetAtIndex(0, Q)
+
+    def _pair(self):
+        """The model's LWPR pair, the work space grown if a refit grew the models."""
+        p1, p2, m1, m2 = self._model.lwpr_pair()
+        if self._work[3].shape[0] < max(pack_capacity(p1), pack_capacity(p2)):
+            self._work = self._model.work_buffers()
+        return p1, p2, m1, m2
 
     def _general_update(self, context, t, x, y, m, Q):
         """One update of eqs. 10-11 the Python way (with the guards of the module docstring)
