@@ -10,10 +10,13 @@ turn, so a change of the machine's load hits all of them alike):
 
 * ``one_advance``: one ``AdvanceTo`` over all steps, the mass left alone;
 * ``per_step``: one ``AdvanceTo`` per 1 ms step, the mass left alone;
-* ``per_step_mass``: as a test trial (``run_trial``): the scheduled mass set before every step.
+* ``per_step_mass``: as a test trial (``run_trial``): the scheduled mass set before every step;
+* ``per_step_plant_mass``: the same with only the plant's mass set, not the station's
+  ``object.mass`` source (what that source's parameter change costs);
 
 for the bare plant, the station (plant + sensing), the station with the trial's three
-loggers, and each strategy's test rig. Then the Python callbacks per step and their
+loggers, the station with the same signals through one Multiplexer and one logger, and each
+strategy's test rig. Then the Python callbacks per step and their
 self-time (cProfile, which inflates the absolute times; read the counts and the ranking),
 and the pieces timed alone: each LWPR ``predict_one``, the Kalman update's model evaluation
 the Python way and fused, the DirectMap prediction, the oracle's torque, and
@@ -34,7 +37,7 @@ import time
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from drake_tactile.cli import apply_overrides
 from drake_tactile.config import ExperimentConfig
@@ -44,6 +47,7 @@ from drake_tactile.trials import mass_schedule
 from drake_tactile.simulation import run_trial
 from drake_tactile.station import make_station
 from drake_tactile.rig import build_rig, reset_rig
+from drake_tactile.scene import set_object_mass
 from drake_tactile.systems.kalman import kalman_mass_update, lwpr_kalman_update
 from drake_tactile.trajectories import joint_trajectory
 from step_cost import bare_plant  # benchmarks/ is the script directory
@@ -81,16 +85,23 @@ def main() -> None:
 
     # name -> (simulator, reset(), set_mass(k) or None)
     subjects = {}
+    stations = {}  # id(simulator) -> its Station (for the plant-mass-only variant)
 
     plant_sim, reset_plant, plant_mass = bare_plant(cfg, jt.q0(), masses)
     subjects["plant"] = (plant_sim, reset_plant, plant_mass)
 
-    for name, with_logs in (("station", False), ("station+logs", True)):
+    for name, logs in (("station", None), ("station+logs", "three"), ("station+1 log", "one")):
         builder = DiagramBuilder()
         station = make_station(builder, cfg.scene, cfg.sensing)
-        if with_logs:
-            for port in ("plant.state", "tactile.s", "arm.torque_measured"):
-                LogVectorOutput(station.GetOutputPort(port), builder, dt)
+        logged = [station.GetOutputPort(port) for port in ("plant.state", "tactile.s", "arm.torque_measured")]
+        if logs == "three":
+            for port in logged:
+                LogVectorOutput(port, builder, dt)
+        elif logs == "one":  # the same signals through one Multiplexer and one logger
+            mux = builder.AddSystem(Multiplexer([port.size() for port in logged]))
+            for i, port in enumerate(logged):
+                builder.Connect(port, mux.get_input_port(i))
+            LogVectorOutput(mux.get_output_port(0), builder, dt)
         sim = Simulator(builder.Build())
 
         def reset_station(sim=sim, station=station):
@@ -102,10 +113,12 @@ def main() -> None:
 
         subjects[name] = (sim, reset_station,
                           lambda k, sim=sim, station=station: station.set_object_mass(sim.get_mutable_context(), masses[k]))
+        stations[id(sim)] = station
 
     rigs = {}
     for s in cfg.strategies:
         rig = rigs[s] = build_rig(s, cfg, jt, models)
+        stations[id(rig.simulator)] = rig.station
         subjects[s] = (rig.simulator, lambda rig=rig: reset_rig(rig, cfg, masses[0], seed=0),
                        lambda k, rig=rig: rig.station.set_object_mass(rig.simulator.get_mutable_context(), masses[k]))
 
@@ -121,7 +134,21 @@ def main() -> None:
             set_mass(k)
             sim.AdvanceTo((k + 1) * dt)
 
-    variants = {"one_advance": one_advance, "per_step": per_step, "per_step_mass": per_step_mass}
+    def per_step_plant_mass(sim, set_mass):
+        # the plant's mass only, the station's ``object.mass`` source left alone (what that
+        # source's parameter change costs; not a valid trial: the source goes stale)
+        root = sim.get_mutable_context()
+        station = stations.get(id(sim))
+        plant_context = station.plant_context(root) if station is not None else None
+        for k in range(n):
+            if station is not None:
+                set_object_mass(station.scene, plant_context, masses[k])
+            else:
+                set_mass(k)
+            sim.AdvanceTo((k + 1) * dt)
+
+    variants = {"one_advance": one_advance, "per_step": per_step, "per_step_mass": per_step_mass,
+                "per_step_plant_mass": per_step_plant_mass}
     best = {(s, v): np.inf for s in subjects for v in variants}
     for _ in range(args.repeats):
         for s, (sim, reset, set_mass) in subjects.items():
@@ -131,14 +158,16 @@ def main() -> None:
                 fn(sim, set_mass)
                 best[s, v] = min(best[s, v], (time.perf_counter() - t0) / n * 1e6)
     base = best["plant", "per_step_mass"]
-    print(f"us/step (min of {args.repeats}); 'added' = per_step_mass minus the bare plant's per_step_mass")
-    print(f"{'diagram':>14} {'one_advance':>12} {'per_step':>9} {'+mass':>9} {'added':>8}")
+    print(f"us/step (min of {args.repeats}); 'added' = per_step_mass minus the bare plant's per_step_mass; "
+          "'+plant mass': the plant's mass set, not the station's object.mass source")
+    print(f"{'diagram':>16} {'one_advance':>12} {'per_step':>9} {'+mass':>9} {'+plant mass':>12} {'added':>8}")
     table = {}
     for s in subjects:
         row = {v: best[s, v] for v in variants}
         row["added"] = row["per_step_mass"] - base
         table[s] = row
-        print(f"{s:>14} {row['one_advance']:12.1f} {row['per_step']:9.1f} {row['per_step_mass']:9.1f} {row['added']:8.1f}")
+        print(f"{s:>16} {row['one_advance']:12.1f} {row['per_step']:9.1f} {row['per_step_mass']:9.1f} "
+              f"{row['per_step_plant_mass']:12.1f} {row['added']:8.1f}")
 
     profile = {}
     if not args.no_profile:

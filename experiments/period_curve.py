@@ -2,11 +2,12 @@
 """The multi-rate estimators' curve: accuracy and cost against N (control.estimator_period_steps).
 
     python experiments/period_curve.py results/validation/ball_period results/validation/dumbbell_period \\
-        --cost results/validation/step_cost_ball.txt --out docs/figures/period_curve.png --table docs/period_curve.md
+        --cost results/bench/step_cost_ball.txt --cost results/bench/step_cost_dumbbell.txt --out docs/period_curve.png
 
 Reads saved results only (nothing is run): each folder is an ``experiments/sweep.py`` run
-with the one grid key ``control.estimator_period_steps`` (its results.csv), ``--cost`` the
-output of ``benchmarks/step_cost.py --period-steps ...`` (its last line, one JSON object).
+with the one grid key ``control.estimator_period_steps`` (its results.csv), each ``--cost``
+the output of ``benchmarks/step_cost.py --task T --period-steps ...`` (its last line, one
+JSON object), drawn beside the ideal-sensing sweep of its task.
 Draws, per task, each estimating strategy's mass nMSE and hand RMSE relative to N = 1
 (mean over the cell's trials; the band is the N = 1 trial-to-trial spread, +- one s.d.), and
 the added cost a step over the bare plant against N; writes the numbers as a markdown table.
@@ -38,27 +39,38 @@ def read_sweep(folder: Path) -> dict:
     return rows
 
 
-def read_cost(path: Path) -> dict:
-    """{strategy: {N: added us / bare plant us}} from step_cost.py's JSON line."""
+def read_cost(path: Path) -> tuple:
+    """(task, {strategy: {N: added us / bare plant us}}, bare plant us) from step_cost.py's
+    JSON line; only the strategies timed at more than one N."""
     last = [line for line in path.read_text().splitlines() if line.startswith("{")][-1]
     data = json.loads(last)
     out = defaultdict(dict)
     for name, ratio in data["added_over_plant"].items():
         strategy, _, n = name.partition("@")
         out[strategy][int(n) if n else 1] = ratio
-    return out, data["bare_plant_us_per_step"]
+    return data.get("task"), {s: v for s, v in out.items() if len(v) > 1}, data["bare_plant_us_per_step"]
+
+
+def _cost_for(name: str, costs: list):
+    """The cost measured for a sweep folder's task (ideal sensing: the folder name has no
+    'realistic'), or None."""
+    for task, by_strategy, plant_us in costs:
+        if task and name.startswith(task) and "realistic" not in name:
+            return task, by_strategy, plant_us
+    return None
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("folders", nargs="+", type=Path)
-    p.add_argument("--cost", type=Path, help="benchmarks/step_cost.py --period-steps output")
-    p.add_argument("--out", type=Path, default=Path("docs/figures/period_curve.png"))
+    p.add_argument("--cost", type=Path, action="append", default=[],
+                   help="benchmarks/step_cost.py --period-steps output (repeatable, one a task)")
+    p.add_argument("--out", type=Path, default=Path("docs/period_curve.png"))
     p.add_argument("--table", type=Path, help="write the numbers as markdown here (default: print)")
     args = p.parse_args()
     sweeps = {folder.name: read_sweep(folder) for folder in args.folders}
-    cost, plant_us = read_cost(args.cost) if args.cost else ({}, None)
-    n_cols = len(METRICS) + (1 if cost else 0)
+    costs = [read_cost(path) for path in args.cost]
+    n_cols = len(METRICS) + (1 if costs else 0)
     fig, axes = plt.subplots(len(sweeps), n_cols, figsize=(4.2 * n_cols, 3.2 * len(sweeps)), squeeze=False)
     lines = []
     for r, (name, by_strategy) in enumerate(sweeps.items()):
@@ -86,26 +98,30 @@ def main() -> None:
                 lines.append(f"| {strategy} | {n} | {cells[0]} | {cells[1]} |")
         lines.append("")
         axes[r][0].legend(fontsize=7)
-        if cost:
+        if costs:
             ax = axes[r][-1]
-            for strategy, by_n in cost.items():
-                if len(by_n) > 1:
+            found = _cost_for(name, costs)
+            if found is None:
+                ax.set_axis_off()
+                ax.text(0.5, 0.5, "cost not measured\nfor this sensing model", ha="center", va="center")
+            else:
+                task, by_strategy, plant_us = found
+                for strategy, by_n in by_strategy.items():
                     ns = sorted(by_n)
                     ax.plot(ns, [by_n[n] for n in ns], "o-", label=strategy)
-            ax.set_xscale("log")
-            ax.set_xlabel("N (estimator period, steps)")
-            ax.set_ylabel("added us a step / bare plant's")
-            ax.set_title(f"cost (ball; bare plant {plant_us:.0f} us a step)")
-            ax.legend(fontsize=7)
-    if cost:
-        lines += ["Added cost a step over the bare plant (benchmarks/step_cost.py, one run, bare plant "
-                  f"{plant_us:.1f} us a step):", "", "| strategy | " + " | ".join(
-                      f"N = {n}" for n in sorted(next(v for v in cost.values() if len(v) > 1))) + " |"]
-        ns = sorted(next(v for v in cost.values() if len(v) > 1))
-        lines.append("| --- |" + " --- |" * len(ns))
-        for strategy, by_n in cost.items():
-            if len(by_n) > 1:
-                lines.append(f"| {strategy} | " + " | ".join(f"{by_n[n]:.2f}" for n in ns) + " |")
+                ax.set_xscale("log")
+                ax.set_xlabel("N (estimator period, steps)")
+                ax.set_ylabel("added us a step / bare plant's")
+                ax.set_title(f"{task}: cost (bare plant {plant_us:.0f} us a step)")
+                ax.legend(fontsize=7)
+    for task, by_strategy, plant_us in costs:
+        ns = sorted(next(iter(by_strategy.values())))
+        lines += [f"Added cost a step over the bare plant, {task} (benchmarks/step_cost.py, one run, bare plant "
+                  f"{plant_us:.1f} us a step):", "", "| strategy | " + " | ".join(f"N = {n}" for n in ns) + " |",
+                  "| --- |" + " --- |" * len(ns)]
+        for strategy, by_n in by_strategy.items():
+            lines.append(f"| {strategy} | " + " | ".join(f"{by_n[n]:.2f}" for n in ns) + " |")
+        lines.append("")
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=110)
