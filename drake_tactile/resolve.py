@@ -5,7 +5,8 @@
 schedule, labelled mass, feedback gains, excited copies), the sensing model's and the
 input filters' defaults are written in, and every value has been checked (its type and
 range, drake_tactile.config.check_config; then what depends on several fields: the
-strategies that apply, the trajectories the arm can reach, the mass schedule). Nothing
+strategies that apply, the trajectories the arm can reach, the mass schedule, an
+estimator period on the plant's grid). Nothing
 downstream works a default out again. ``defaults_applied`` lists what was filled in.
 """
 
@@ -18,6 +19,7 @@ from drake_tactile.config import (INPUT_FILTER_HZ, ConfigError, ExperimentConfig
 from drake_tactile.data import CollectionConfigs
 from drake_tactile.sensing import resolve_sensing, with_model_defaults
 from drake_tactile.strategies import check_strategy, strategies_for
+from drake_tactile.systems.sample_buffer import check_grid
 from drake_tactile.tasks import task_spec
 from drake_tactile.trajectories import joint_trajectory, trajectory_names, training_trajectories, validation_trajectories
 from drake_tactile.trials import mass_schedule
@@ -90,6 +92,8 @@ def resolve(config: ExperimentConfig) -> ExperimentConfig:
                 jt = joint_trajectory(c.task, name, c.trajectory)
             with _as_config_error("schedule"):
                 mass_schedule(c, jt.n_steps)
+            with _as_config_error("control.estimator_period_steps"):
+                check_grid(c.control.estimator_period_steps, c.scene.time_step, jt.n_steps + 10)
     return c
 
 

@@ -248,3 +248,12 @@ def test_rig_estimate_is_the_per_step_filter_on_the_buffered_samples(strategy, s
     assert len(logged) == first + (239 // 8 - first // 8)
     assert np.array_equal(logged, replayed)
     assert np.ptp(logged) > 0  # the estimate moved (past the prefilter's warm-up)
+
+
+def test_an_estimator_period_off_the_plant_grid_is_a_config_error():
+    cfg = ExperimentConfig(task="ball")
+    cfg.control.estimator_period_steps = 25
+    with pytest.raises(ConfigError, match="control.estimator_period_steps: estimator_period_steps 25 puts"):
+        resolve(cfg)
+    cfg.control.estimator_period_steps = 20
+    assert resolve(cfg).control.estimator_period_steps == 20
