@@ -15,7 +15,11 @@ would have read; at the start of a trial it holds zeros (the samples of the step
 t = 0, which a filter that skips its update at t = 0 never uses). No Python runs per step.
 
 :class:`SampleLayout` names the parts of one sample and unpacks a ``samples`` vector into
-one array a part, oldest sample first.
+one array a part, oldest sample first. :class:`MultiRateUpdates` declares an estimator's
+update events (every N steps, and every step while it starts) and tracks which samples it
+has taken; :func:`check_grid` refuses an N whose update times would leave the plant's grid.
+The register's step is a dense (N - 1) n square matrix product, so its cost grows as N^2
+(docs/speed.md).
 """
 
 from __future__ import annotations
