@@ -134,7 +134,9 @@ def main() -> None:
     for N in ([int(x) for x in args.period_steps.split(",")] if args.period_steps else []):
         cfg_n = copy.deepcopy(cfg)
         cfg_n.control.estimator_period_steps = N
-        variants += [(f"{s}@{N}", s, cfg_n) for s in cfg.strategies if check_strategy(s).estimates_mass]
+        # the linearized Kalman filter (control.estimator=linearized) runs every step whatever N
+        variants += [(f"{s}@{N}", s, cfg_n) for s in cfg.strategies if check_strategy(s).estimates_mass
+                     and not (s in ("dynamics", "tactile") and cfg.control.estimator == "linearized")]
     for name, strategy, cfg_v in variants:
         rig = build_rig(strategy, cfg_v, jt, models)
         subjects[name] = (lambda rig=rig, cfg_v=cfg_v: reset_rig(rig, cfg_v, masses[0], seed=0),

@@ -78,7 +78,10 @@ def main() -> None:
     p.add_argument("extra", nargs="*", help="extra run_diagram.py arguments (after --)")
     args = p.parse_args()
     tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
-    if args.workers != 2:
+    given = [a.split("=", 1)[1] for a in args.extra if a.startswith("data.workers=")]
+    if given:  # the workers set among the run's own arguments are the ones the floor divides by
+        args.workers = int(given[-1])
+    elif args.workers != 2:
         args.extra = [*args.extra, "--set", f"data.workers={args.workers}"]
     head = _git("rev-parse", "HEAD")
     if _git("status", "--porcelain", "--untracked-files=no"):

@@ -183,6 +183,12 @@ def analyse_trial(config, models, strategy: str, trajectory: float, trial: int =
     from drake_tactile.rig import build_rig, reset_rig
     from drake_tactile.trajectories import joint_trajectory
 
+    from drake_tactile.strategies import check_strategy
+
+    if config.control.estimator_period_steps > 1 and check_strategy(strategy).estimates_mass:
+        raise ValueError(f"the loop analysis takes one periodic update a step; {strategy!r} with "
+                         f"control.estimator_period_steps = {config.control.estimator_period_steps} updates every "
+                         "N steps (set it to 1)")
     jt = joint_trajectory(config.task, trajectory, config.trajectory)
     n_steps = jt.n_steps if config.test_steps <= 0 else min(jt.n_steps, config.test_steps)
     masses = mass_schedule(config, jt.n_steps)[:n_steps]

@@ -35,7 +35,11 @@ def read_sweep(folder: Path) -> dict:
         for row in csv.DictReader(f):
             if KEY not in row:
                 raise SystemExit(f"{folder}: not a sweep over {KEY}")
-            rows[row["strategy"]][int(float(row[KEY]))] = row
+            strategy, n = row["strategy"], int(float(row[KEY]))
+            if n in rows[strategy]:
+                raise SystemExit(f"{folder}: several rows for {strategy} at N = {n} (the curve needs one "
+                                 "trajectory and one seed a sweep)")
+            rows[strategy][n] = row
     return rows
 
 
@@ -115,12 +119,14 @@ def main() -> None:
                 ax.set_title(f"{task}: cost (bare plant {plant_us:.0f} us a step)")
                 ax.legend(fontsize=7)
     for task, by_strategy, plant_us in costs:
-        ns = sorted(next(iter(by_strategy.values())))
+        if not by_strategy:
+            raise SystemExit(f"the {task} cost file has no strategy timed at several N (step_cost.py --period-steps)")
+        ns = sorted(set().union(*(set(v) for v in by_strategy.values())))
         lines += [f"Added cost a step over the bare plant, {task} (benchmarks/step_cost.py, one run, bare plant "
                   f"{plant_us:.1f} us a step):", "", "| strategy | " + " | ".join(f"N = {n}" for n in ns) + " |",
                   "| --- |" + " --- |" * len(ns)]
         for strategy, by_n in by_strategy.items():
-            lines.append(f"| {strategy} | " + " | ".join(f"{by_n[n]:.2f}" for n in ns) + " |")
+            lines.append(f"| {strategy} | " + " | ".join(f"{by_n[n]:.2f}" if n in by_n else "–" for n in ns) + " |")
         lines.append("")
     fig.tight_layout()
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -170,6 +170,52 @@ def test_batched_lwpr_kalman_equals_n_sequential_updates_bit_for_bit(N):
     assert batched._rate.start_steps == START_STEPS and len(updates) == START_STEPS - 1 + (n // N - (START_STEPS - 1) // N)
 
 
+def test_a_window_falls_back_to_the_general_path_like_the_per_step_filter():
+    # Sigma <= 0 (a negative noise floor) makes the compiled update stop at a sample; the
+    # general path clips Sigma at var_floor and the window goes on, as the per-step filter does.
+    model = _lwpr_model()
+    model.noise_var = np.array([-1.0, 1e-4, 1e-4])
+    N = 6
+    rng = np.random.default_rng(11)
+    n = START_STEPS + 4 * N
+    xs = rng.uniform(-1.0, 1.0, size=(n + 1, 4))
+    xs[START_STEPS + 2::7] = 50.0  # far from the data: conf 1e20, Sigma > 0 there, the compiled path
+    ys = np.array([model.predict(x, 0.02) for x in xs]) + 1e-2 * rng.normal(size=(n + 1, 3))
+    kw = dict(observation_model=model, m0=0.01, Q0=1e-2, Omega=1e-9, var_floor=1e-3)
+    per_step, batched = KalmanMassEstimator(3, **kw), KalmanMassEstimator(3, period_steps=N, **kw)
+    calls = {"n": 0}
+    general = batched._general_update
+
+    def counted(*args):
+        calls["n"] += 1
+        return general(*args)
+
+    batched._general_update = counted
+    c1, c2 = per_step.CreateDefaultContext(), batched.CreateDefaultContext()
+    for k in range(1, n + 1):
+        _step_per_step(per_step, c1, xs[k], ys[k], k)
+        if k < batched._rate.start_steps or k % N == 0:
+            window = np.array([np.concatenate([xs[j], ys[j]]) if j >= 0 else np.zeros(7) for j in range(k - N + 1, k + 1)])
+            _step_batched(batched, c2, window, k)
+            assert per_step.mass_port.Eval(c1)[0] == batched.mass_port.Eval(c2)[0]
+    # both paths ran: the samples far from the data the compiled one, most others the general one
+    far = sum(1 for k in range(1, n + 1) if xs[k][0] == 50.0)
+    assert far > 0 and n // 2 < calls["n"] <= n - far
+
+
+def test_a_non_finite_sample_in_a_window_raises_with_its_time():
+    model = _lwpr_model()
+    N = 4
+    kalman = KalmanMassEstimator(3, observation_model=model, period_steps=N)
+    context = kalman.CreateDefaultContext()
+    k = 2 * START_STEPS
+    context.SetDiscreteState(2, [float(k - N)])
+    window = np.hstack([np.zeros((N, 4)), np.ones((N, 3))])
+    window[2, 4] = np.nan  # the third of the four samples: step k - 1
+    with pytest.raises(RuntimeError, match=rf"t={(k - 1) * DT}: non-finite observation"):
+        _step_batched(kalman, context, window, k)
+
+
 def _replay_rig(strategy, task, N, sensing="ideal", steps=240):
     """The rig of ``strategy`` at N, run ``steps`` steps with its samples logged, and the
     per-step filter replayed on those samples: (rig's logged estimate, replayed estimate)
@@ -234,6 +280,8 @@ def _replay_rig(strategy, task, N, sensing="ideal", steps=240):
         if k < est.start_steps or k % N == 0:  # the rig's updates: one by one at the start, then every N
             replayed.append(ref.mass_port.Eval(context)[0])
             logged.append(m_log[k + 1])  # the estimate after the update at t_k, logged at t_{k+1}
+        else:
+            assert m_log[k + 1] == m_log[k]  # held between updates
     return np.array(logged), np.array(replayed)
 
 
@@ -257,3 +305,13 @@ def test_an_estimator_period_off_the_plant_grid_is_a_config_error():
         resolve(cfg)
     cfg.control.estimator_period_steps = 20
     assert resolve(cfg).control.estimator_period_steps == 20
+
+
+def test_the_loop_analysis_refuses_a_multi_rate_estimator():
+    from drake_tactile.loop_gain import analyse_trial
+
+    cfg = ExperimentConfig(task="ball")
+    cfg.control.estimator_period_steps = 2
+    cfg = resolve(cfg)
+    with pytest.raises(ValueError, match="updates every N steps"):
+        analyse_trial(cfg, Models(), "inertial", cfg.test_trajectories[0])

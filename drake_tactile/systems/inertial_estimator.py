@@ -35,7 +35,7 @@ systems/sample_buffer.py keeps them in C++) instead of ``x`` and ``tau``: the pe
 filter's updates on the samples since the last update in turn, in one callback (the
 regressor's Drake kinematics per sample, the compiled EKF update per sample, the Context
 read and written once), so at every update the state is the per-step filter's, and it holds
-between updates. The prefilter's warm-up and the first N steps after it update one by one
+between updates. The prefilter's warm-up and the max(N, 50) steps after it update one by one
 (:class:`~drake_tactile.systems.sample_buffer.MultiRateUpdates`).
 
 Ports:
@@ -305,7 +305,7 @@ class InertialParameterEstimator(LeafSystem):
 
     def _time(self, context, i, n):
         """The time of sample i of the n this update takes."""
-        return context.get_time() - (n - 1 - i) * self.time_step
+        return self._rate.sample_time(context, i, n)
 
 
 class InertialFeedforward(LeafSystem):

@@ -51,7 +51,7 @@ newest first; each sample [x, observation]; systems/sample_buffer.py's
 of ``x`` and ``observation``: the updates of the per-step filter on the samples since the
 last update in turn, one compiled call (:func:`lwpr_kalman_update_window`), so at every
 update the state is the per-step filter's; between updates it holds, up to N - 1 steps old.
-The first N steps update one by one (:class:`~drake_tactile.systems.sample_buffer.MultiRateUpdates`).
+The first max(N, 50) steps update one by one (:class:`~drake_tactile.systems.sample_buffer.MultiRateUpdates`).
 
 Guards: a NaN input, an infinite observation, g or h, or a non-finite
 result raises RuntimeError; a variance <= 0 raises RuntimeError unless
@@ -312,7 +312,7 @@ class KalmanMassEstimator(LeafSystem):
                     if i == n:
                         break
                 # a sample the compiled update cannot take (or no compiled update): the general path
-                m, Q = self._general_update(context, t - (n - 1 - i) * self.time_step, X[i], Y[i], m, Q)
+                m, Q = self._general_update(context, self._rate.sample_time(context, i, n), X[i], Y[i], m, Q)
                 i += 1
         discrete_state.get_mutable_vector(self._m_index).SetAtIndex(0, m)
         discrete_state.get_mutable_vector(self._Q_index).SetAtIndex(0, Q)

@@ -19,7 +19,9 @@ one array a part, oldest sample first. :class:`MultiRateUpdates` declares an est
 update events (every N steps, and every step while it starts) and tracks which samples it
 has taken; :func:`check_grid` refuses an N whose update times would leave the plant's grid.
 The register's step is a dense (N - 1) n square matrix product, so its cost grows as N^2
-(docs/speed.md).
+(docs/speed.md), and, being arithmetic, it turns a non-finite sample into NaN in every slot
+(0 * NaN) and -0.0 into 0.0: after a non-finite input the estimator's next update fails at
+the window's first sample, not at the bad one (the run fails either way).
 """
 
 from __future__ import annotations
@@ -151,12 +153,19 @@ class MultiRateUpdates:
         """The index k of the update's time t_k = k dt."""
         return int(round(context.get_time() / self.time_step))
 
+    def sample_time(self, context, i: int, n: int) -> float:
+        """The time of sample i (oldest first) of the n an update takes, on the plant's grid."""
+        return (self.step(context) - (n - 1 - i)) * self.time_step
+
     def new_rows(self, context, discrete_state, n_rows: int) -> slice:
         """The rows (of ``n_rows`` samples, oldest first, the newest at this update's step)
         not yet taken; records them as taken in ``discrete_state``."""
         if self._taken_index is None:
             return slice(0, n_rows)
         k = self.step(context)
+        if context.get_time() != k * self.time_step:
+            raise RuntimeError(f"update at t = {context.get_time()!r}, off the plant's grid (step {k} is at "
+                               f"{k * self.time_step!r}): it would read the wrong samples (check_grid)")
         taken = int(context.get_discrete_state(self._taken_index).GetAtIndex(0))
         new = k - taken
         if not 1 <= new <= n_rows:

@@ -28,8 +28,8 @@ last one, read from one ``samples`` input (N 14, newest first, each [x, s];
 systems/sample_buffer.py keeps them in C++) instead of ``x`` and ``s``: the per-step
 filter's updates on the samples since the last update in turn, in one callback (the pads'
 kinematics per sample, the Context read and written once), so at every update the state is
-the per-step filter's. The prefilter's warm-up and the first N steps after it update one by
-one (:class:`~drake_tactile.systems.sample_buffer.MultiRateUpdates`).
+the per-step filter's. The prefilter's warm-up and the max(N, 50) steps after it update one
+by one (:class:`~drake_tactile.systems.sample_buffer.MultiRateUpdates`).
 
 Ports:
     inputs:   x      (9)  measured q, v, vdot of the arm's completed step
@@ -149,7 +149,7 @@ class TactilePhysicsMassEstimator(LeafSystem):
         for i in range(n):
             x, s = X[i], S[i]
             if not (np.all(np.isfinite(x)) and np.all(np.isfinite(s))):
-                t = context.get_time() - (n - 1 - i) * self.time_step
+                t = self._rate.sample_time(context, i, n)
                 raise RuntimeError(f"TactilePhysicsMassEstimator at t={t}: non-finite input x={x}, s={s}")
             F, b, R_WG = self.physics.net_force(x, s)
             if memory is not None:
