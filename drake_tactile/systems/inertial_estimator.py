@@ -81,7 +81,7 @@ from drake_tactile import _grasp_kernels as _kernels
 from drake_tactile.config import SceneConfig
 from drake_tactile.inertial import pi_from_theta, sphere_pi, theta_from_pi
 from drake_tactile.payload_regressor import PayloadRegressor
-from drake_tactile.systems.sample_buffer import MultiRateUpdates, SampleLayout
+from drake_tactile.systems.sample_buffer import MultiRateUpdates, SampleLayout, period_steps_of
 
 DEFAULT_THETA_STD = np.array([1.0, 0.5, 0.5, 0.5, 0.005, 0.005, 0.005, 0.01, 0.01, 0.01])
 """Prior std of theta: alpha and d_i (dimensionless: a factor e^(2 std) on the mass, e^std
@@ -176,9 +176,7 @@ class InertialParameterEstimator(LeafSystem):
                  linearization_tol: float = 0.1, outlier_nis: float | None = None,
                  prefilter_hz: float = 0.0, period_steps: int = 1):
         super().__init__()
-        if int(period_steps) != period_steps or period_steps < 1:
-            raise ValueError(f"period_steps must be an integer >= 1, got {period_steps}")
-        self.period_steps = int(period_steps)
+        self.period_steps = period_steps_of(period_steps)
         self.layout = SampleLayout((("x", 9), ("tau", 3)), self.period_steps)
         if not (np.isfinite(time_step) and time_step > 0):
             raise ValueError(f"time_step must be > 0, got {time_step}")
@@ -260,13 +258,9 @@ class InertialParameterEstimator(LeafSystem):
     def _update(self, context, discrete_state):
         if self._skip_first and context.get_time() < 0.5 * self.time_step:
             return
-        if self.samples_port is None:
-            X, TAU = self.x_port.Eval(context)[None, :], self.tau_port.Eval(context)[None, :]
-        else:
-            parts = self.layout.unpack(self.samples_port.Eval(context))
-            X, TAU = parts["x"], parts["tau"]
-            rows = self._rate.new_rows(context, discrete_state, X.shape[0])
-            X, TAU = X[rows], TAU[rows]
+        parts = self._rate.take(context, discrete_state, self.layout, self.samples_port,
+                                {"x": self.x_port, "tau": self.tau_port})
+        X, TAU = parts["x"], parts["tau"]
         theta = context.get_discrete_state(self._theta_index).get_value()
         P = context.get_discrete_state(self._P_index).get_value().reshape(10, 10)
         memory = None if self._pf_a is None else context.get_discrete_state(self._pf_index).get_value()

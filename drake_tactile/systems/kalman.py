@@ -72,7 +72,7 @@ from pydrake.systems.framework import LeafSystem
 from drake_tactile.linear_in_mass import pair_components_into
 from drake_tactile.lwpr._packed import predict_batch_packed
 from drake_tactile.lwpr.predictor import pack_capacity
-from drake_tactile.systems.sample_buffer import MultiRateUpdates, SampleLayout
+from drake_tactile.systems.sample_buffer import MultiRateUpdates, SampleLayout, period_steps_of
 
 
 from drake_tactile.config import KalmanConfig  # noqa: E402  (re-exported)
@@ -220,8 +220,7 @@ class KalmanMassEstimator(LeafSystem):
             raise ValueError(f"Omega must be finite and >= 0, got {Omega}")
         if var_floor is not None and not var_floor > 0:
             raise ValueError(f"var_floor must be > 0 or None, got {var_floor}")
-        if int(period_steps) != period_steps or period_steps < 1:
-            raise ValueError(f"period_steps must be an integer >= 1, got {period_steps}")
+        period_steps = period_steps_of(period_steps)
         if period_steps > 1 and observation_model is None:
             raise ValueError("period_steps > 1 needs an observation_model (the g, h, variance inputs "
                              "are evaluated at the update's time only)")
@@ -298,9 +297,8 @@ class KalmanMassEstimator(LeafSystem):
             else:
                 m, Q = self._general_update(context, t, x, y, m, Q)
         else:
-            parts = self.layout.unpack(self.samples_port.Eval(context))
-            rows = self._rate.new_rows(context, discrete_state, self.period_steps)
-            X, Y = parts["x"][rows], parts["observation"][rows]
+            parts = self._rate.take(context, discrete_state, self.layout, self.samples_port, {})
+            X, Y = parts["x"], parts["observation"]
             n, i = X.shape[0], 0
             while i < n:
                 if self._fused:

@@ -112,6 +112,13 @@ N = 1: 4 ms for dynamics, tactile and tactile_physics, 10 ms for inertial; ball 
 results/validation/ball_period), so the first estimates, which move the most, are not held."""
 
 
+def period_steps_of(period_steps) -> int:
+    """``period_steps`` as an int, or ValueError unless it is an integer >= 1."""
+    if int(period_steps) != period_steps or period_steps < 1:
+        raise ValueError(f"period_steps must be an integer >= 1, got {period_steps}")
+    return int(period_steps)
+
+
 class MultiRateUpdates:
     """The update events and bookkeeping of an estimator that runs every N plant steps.
 
@@ -129,9 +136,7 @@ class MultiRateUpdates:
 
     def __init__(self, system, time_step: float, period_steps: int, warmup_steps: int, update,
                  skip_first: bool = True):
-        N = int(period_steps)
-        if N != period_steps or N < 1:
-            raise ValueError(f"period_steps must be an integer >= 1, got {period_steps}")
+        N = period_steps_of(period_steps)
         self.period_steps, self.time_step = N, float(time_step)
         system.DeclarePeriodicDiscreteUpdateEvent(period_sec=N * self.time_step, offset_sec=0.0, update=update)
         self._taken_index = None
@@ -174,6 +179,16 @@ class MultiRateUpdates:
         discrete_state.get_mutable_vector(self._taken_index).SetAtIndex(0, float(k))
         return slice(n_rows - new, n_rows)
 
+    def take(self, context, discrete_state, layout: SampleLayout, samples_port, ports: dict) -> dict:
+        """{part name: (n, size) array, oldest first} of the samples this update takes: the
+        ``ports``' current values (n = 1) when the system reads no ``samples_port``, else the
+        buffered ones not yet taken (recorded as taken, :meth:`new_rows`)."""
+        if samples_port is None:
+            return {name: port.Eval(context)[None, :] for name, port in ports.items()}
+        parts = layout.unpack(samples_port.Eval(context))
+        rows = self.new_rows(context, discrete_state, layout.n_samples)
+        return {name: part[rows] for name, part in parts.items()}
+
     def reset(self, context) -> None:
         """A trial's start: no sample taken (with ``skip_first`` the t = 0 one is never used)."""
         if self._taken_index is not None:
@@ -186,11 +201,13 @@ def check_grid(n_samples: int, time_step: float, n_steps: int) -> None:
     an update one rounding error off the plant's grid would fire apart from the plant's
     step and read the wrong sample (e.g. N = 25 at dt = 1 ms misses 82 of the first 480)."""
     N, dt = int(n_samples), float(time_step)
-    period = N * dt
-    m = np.arange(1, int(n_steps) // N + 2, dtype=float)
-    bad = np.flatnonzero(m * period != (m * N) * dt)
+
+    def off_grid(n):
+        m = np.arange(1, int(n_steps) // n + 2, dtype=float)
+        return m[m * (n * dt) != (m * n) * dt]
+
+    bad = off_grid(N)
     if bad.size:
-        ok = [n for n in (1, 2, 4, 5, 8, 10, 16, 20, 32, 40, 64) if not np.any(
-            np.arange(1, int(n_steps) // n + 2) * (n * dt) != np.arange(1, int(n_steps) // n + 2) * n * dt)]
+        ok = [n for n in (1, 2, 4, 5, 8, 10, 16, 20, 32, 40, 64) if not off_grid(n).size]
         raise ValueError(f"estimator_period_steps {N} puts {bad.size} of its update times off the plant's "
-                         f"{dt} s grid (first at step {int(m[bad[0]]) * N}); choose one of {ok}")
+                         f"{dt} s grid (first at step {int(bad[0]) * N}); choose one of {ok}")

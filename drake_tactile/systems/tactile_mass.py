@@ -50,7 +50,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_tactile.config import KalmanConfig
 from drake_tactile.systems.kalman import MassPrior, kalman_mass_update
-from drake_tactile.systems.sample_buffer import MultiRateUpdates, SampleLayout
+from drake_tactile.systems.sample_buffer import MultiRateUpdates, SampleLayout, period_steps_of
 from drake_tactile.tactile_physics import TactilePhysics, mass_force_update
 
 
@@ -72,9 +72,7 @@ class TactilePhysicsMassEstimator(LeafSystem):
                  m_floor: float | None = None, estimate_external_force: bool = False, force_std0: float = 1.0,
                  force_Omega: float = 1e-8, prefilter_hz: float = 0.0, period_steps: int = 1):
         super().__init__()
-        if int(period_steps) != period_steps or period_steps < 1:
-            raise ValueError(f"period_steps must be an integer >= 1, got {period_steps}")
-        self.period_steps = int(period_steps)
+        self.period_steps = period_steps_of(period_steps)
         self.layout = SampleLayout((("x", 9), ("s", len(physics.N))), self.period_steps)
         if not (np.isfinite(time_step) and time_step > 0):
             raise ValueError(f"time_step must be > 0, got {time_step}")
@@ -131,13 +129,9 @@ class TactilePhysicsMassEstimator(LeafSystem):
     def _update(self, context, discrete_state):
         if self._skip_first and context.get_time() < 0.5 * self.time_step:
             return
-        if self.samples_port is None:
-            X, S = self.x_port.Eval(context)[None, :], self.s_port.Eval(context)[None, :]
-        else:
-            parts = self.layout.unpack(self.samples_port.Eval(context))
-            X, S = parts["x"], parts["s"]
-            rows = self._rate.new_rows(context, discrete_state, X.shape[0])
-            X, S = X[rows], S[rows]
+        parts = self._rate.take(context, discrete_state, self.layout, self.samples_port,
+                                {"x": self.x_port, "s": self.s_port})
+        X, S = parts["x"], parts["s"]
         m = context.get_discrete_state(self._m_index).GetAtIndex(0)
         Q = context.get_discrete_state(self._Q_index).GetAtIndex(0)
         memory = None if self._pf_a is None else context.get_discrete_state(self._pf_index).get_value()
