@@ -220,3 +220,58 @@ def plot_inertial_estimates(out_dir: Path, metrics: dict, fname: str = "inertial
     fig.suptitle(f"inertial: the object's parameters (grasp frame, SI / paper units), {metrics['task']} "
                  f"trajectory {r['trajectory']:g}, trial {r['trial']}", fontsize=10)
     return _save(fig, out_dir / fname)
+
+
+def estimate_series(trace: dict, time_step: float, offline_hz: float) -> dict:
+    """The velocity and acceleration of one realistic trial four ways, each row the step k it
+    describes (k = 1 .. n - 2), from a trace with the matched filter's logs
+    (``position_measured``, ``sample``, ``observed_x``, ``v_arm``; strategies.py): ``truth``
+    (the plant's v_k and step acceleration (v_{k+1} - v_k) / dt), ``causal`` (the station's
+    sample: v^ and a^ by the causal filtered differences), ``offline`` (the measured positions
+    through :func:`drake_tactile.dataset.offline_estimates` at ``offline_hz``, as the maps'
+    training data) and ``kalman`` (the matched filter's sample, what the Kalman filter reads).
+    Each value a pair (v (n - 2, 3), a (n - 2, 3)); also ``t`` (n - 2)."""
+    from drake_tactile.dataset import offline_estimates
+
+    for key in ("position_measured", "sample", "observed_x", "v_arm"):
+        if key not in trace:
+            raise ValueError(f"the trace has no {key!r}: run a Kalman pathway with control.observation_filter_hz > 0")
+    dt = float(time_step)
+    # trace row i is logged at t_{i+1}: v_arm[i] = v_{i+1}; sample, observed_x [i] = step i;
+    # position_measured[i] = q^_{i+1}
+    v_true = trace["v_arm"]
+    n = len(v_true)
+    k = np.arange(1, n - 1)                       # steps described
+    truth = (v_true[k - 1], (v_true[k] - v_true[k - 1]) / dt)
+    sample, seen = trace["sample"], trace["observed_x"]
+    causal = (sample[k, 3:6], sample[k, 6:9])
+    kalman = (seen[k, 3:6], seen[k, 6:9])
+    qm = trace["position_measured"]
+    zeros = np.zeros((n, 3))
+    off = offline_estimates({"q": qm, "tau": zeros, "s": np.zeros((n, 5))}, dt, offline_hz)
+    # offline rows j describe q^_{j+1}: v at t_{j+1}, vdot of step j + 1
+    offline = (off["v"][k - 1], off["vdot"][k - 1])
+    return {"t": k * dt, "truth": truth, "causal": causal, "offline": offline, "kalman": kalman}
+
+
+def plot_estimates(series: dict, path: Path, joint: int = 1, window=(1.0, 1.6), title: str = "") -> Path:
+    """v and a of one joint over ``window`` [s], the four series of :func:`estimate_series`,
+    with each estimate's RMS error against the truth over the whole trial in the legend."""
+    t = series["t"]
+    sel = (t >= window[0]) & (t <= window[1])
+    styles = {"truth": ("k", 1.6, "truth"), "causal": ("tab:red", 0.8, "causal (the station's sample)"),
+              "offline": ("tab:blue", 1.0, "offline zero-phase (training data)"),
+              "kalman": ("tab:green", 1.0, "matched filter (the Kalman filter's sample)")}
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for row, (ax, label) in enumerate(zip(axes, (f"v, joint {joint + 1} [rad/s]", f"a, joint {joint + 1} [rad/s²]"))):
+        ref = series["truth"][row][:, joint]
+        for name, (color, lw, text) in styles.items():
+            y = series[name][row][:, joint]
+            err = "" if name == "truth" else f" (RMS error {np.sqrt(np.mean((y - ref) ** 2)):.3g})"
+            ax.plot(t[sel], y[sel], color=color, lw=lw, label=text + err)
+        ax.set_ylabel(label)
+        ax.legend(fontsize=7, loc="best")
+    axes[1].set_xlabel("time [s]")
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)

@@ -238,3 +238,66 @@ class LinearInMassModel:
         """y = g(x) + m h(x) at one point x."""
         g, h = self.evaluate(x)
         return g + float(m) * h
+
+
+class StackedInMassModel:
+    """Several linear-in-mass models of one input x stacked into one observation,
+    y = [y_a; y_b; ...] = [g_a; g_b; ...] + m [h_a; h_b; ...] (the torque and the pads' model
+    in one Kalman update: strategy ``fused``). Every part keeps its own confidence and
+    measurement noise in the diagonal Sigma, so the filter weighs each output by its own
+    variance; the parts must share x and the labelled masses m1, m2 (the mass interpolation
+    of Sigma is then one formula for all).
+
+    Attributes as :class:`LinearInMassModel`'s: ``n_in``, ``n_out`` (the parts' sum), ``m1``,
+    ``m2``, ``noise_var`` (the parts' concatenated), ``parts``.
+    """
+
+    def __init__(self, parts):
+        parts = list(parts)
+        if len(parts) < 2:
+            raise ValueError(f"a stacked model needs at least 2 parts, got {len(parts)}")
+        first = parts[0]
+        for p in parts[1:]:
+            if int(p.n_in) != int(first.n_in):
+                raise ValueError(f"the parts' inputs differ: {first.n_in} vs {p.n_in}")
+            if (float(p.m1), float(p.m2)) != (float(first.m1), float(first.m2)):
+                raise ValueError(f"the parts' labelled masses differ: ({first.m1}, {first.m2}) vs ({p.m1}, {p.m2})")
+        self.parts = parts
+        self.n_in, self.m1, self.m2 = int(first.n_in), float(first.m1), float(first.m2)
+        self.n_out = sum(int(p.n_out) for p in parts)
+        self.noise_var = np.concatenate([np.asarray(p.noise_var, dtype=float) for p in parts])
+
+    def lwpr_pair(self):
+        """None: the Kalman filter takes the general path (one model's compiled update does not apply)."""
+        return None
+
+    def components(self, x):
+        """(g, h, c1, c2) at x, each the parts' concatenated."""
+        return tuple(np.concatenate(a) for a in zip(*(p.components(x) for p in self.parts)))
+
+    def components_batch(self, X):
+        return tuple(np.hstack(a) for a in zip(*(p.components_batch(X) for p in self.parts)))
+
+    def jacobians(self, x):
+        return tuple(np.vstack(a) for a in zip(*(p.jacobians(x) for p in self.parts)))
+
+    def jacobians_batch(self, X):
+        return tuple(np.concatenate(a, axis=1) for a in zip(*(p.jacobians_batch(X) for p in self.parts)))
+
+    def variance_from_conf(self, c1, c2, m):
+        """Sigma diagonal at mass m (:meth:`LinearInMassModel.variance_from_conf`'s formula)."""
+        lam = (float(m) - self.m1) / (self.m2 - self.m1)
+        a, b = (1.0 - lam) * np.asarray(c1), lam * np.asarray(c2)
+        return a * a + b * b + self.noise_var
+
+    def evaluate(self, x):
+        g, h, _, _ = self.components(x)
+        return g, h
+
+    def variance(self, x, m):
+        _, _, c1, c2 = self.components(x)
+        return self.variance_from_conf(c1, c2, m)
+
+    def predict(self, x, m):
+        g, h = self.evaluate(x)
+        return g + float(m) * h

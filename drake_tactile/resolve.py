@@ -14,7 +14,7 @@ import contextlib
 import copy
 import dataclasses
 
-from drake_tactile.config import (INPUT_FILTER_HZ, ConfigError, ExperimentConfig, SceneConfig, changed_fields,
+from drake_tactile.config import (INPUT_FILTER_HZ, OBSERVATION_FILTER_HZ, ConfigError, ExperimentConfig, SceneConfig, changed_fields,
                                   check_config)
 from drake_tactile.data import CollectionConfigs
 from drake_tactile.sensing import resolve_sensing, with_model_defaults
@@ -83,6 +83,8 @@ def resolve(config: ExperimentConfig) -> ExperimentConfig:
     mb = c.control.model_based
     if mb.prefilter_hz == -1:
         mb.prefilter_hz = 0.5 * params.acceleration_cutoff_hz
+    if c.control.observation_filter_hz == -1:
+        c.control.observation_filter_hz = OBSERVATION_FILTER_HZ[c.sensing.model]
     # The schedule and the trajectories (reach, IK) are checked here, before data or training.
     keys = ("test_trajectories", "training_trajectories") + (("validation_trajectories",) if c.split == "validation"
                                                               else ())

@@ -57,12 +57,13 @@ from drake_tactile.config import ExperimentConfig
 from drake_tactile.tasks import TaskSpec, task_spec
 from drake_tactile.inertial import sphere_pi, theta_from_pi
 from drake_tactile.payload_regressor import PayloadRegressor
-from drake_tactile.linear_in_mass import LinearInMassModel
+from drake_tactile.linear_in_mass import LinearInMassModel, StackedInMassModel
 from drake_tactile.systems.direct_map import DirectMap
 from drake_tactile.systems.inertial_estimator import (DEFAULT_THETA_STD, InertialParameterEstimator, InertialPrior,
                                                      make_planned_inertial_feedforward)
 from drake_tactile.systems.kalman import KalmanMassEstimator, MassPrior
 from drake_tactile.systems.linearized_kalman import make_linearized_kalman
+from drake_tactile.systems.matched_observation import make_matched_observation, set_matched_state
 from drake_tactile.systems.oracle import OracleFeedforward
 from drake_tactile.systems.sample_buffer import check_grid, make_sample_buffer
 from drake_tactile.systems.structured_direct_map import make_planned_structured_direct, reset_rate_filter
@@ -216,22 +217,50 @@ def _connect_samples(builder, estimator, sources: dict, ctx) -> None:
     builder.Connect(buffer.GetOutputPort("samples"), estimator.GetInputPort("samples"))
 
 
-def _add_kalman_pathway(builder, station, ctx, obs_model: LinearInMassModel, observation: OutputPort):
+def _matched_observation(builder, station, ctx, observation: OutputPort, name: str):
+    """The sample and ``observation`` the Kalman filter reads: with ``control.observation_filter_hz``
+    f > 0, both through the matched filter (systems/matched_observation.py: the positions and
+    the observation through the same two low-passes at f); 0, the station's sample and the
+    observation as they are. Returns (x port, observation port, reset or None, logs: with the
+    filter, what it reads and gives, saved in the trial's traces: ``position_measured``,
+    ``sample`` (the station's causal one), ``observed_x``, ``observed_y``)."""
+    hz = ctx.config.control.observation_filter_hz
+    if hz < 0:
+        raise ValueError("control.observation_filter_hz is still -1 (filled in by resolve)")
+    if hz == 0:
+        return station.GetOutputPort("arm.sample"), observation, None, {}
+    position = station.GetOutputPort("arm.position_measured")
+    matched = builder.AddNamedSystem(f"{name}_matched", make_matched_observation(
+        station.n_joints, observation.size(), hz, hz, ctx.config.scene.time_step))
+    builder.Connect(position, matched.GetInputPort("position"))
+    builder.Connect(observation, matched.GetInputPort("observation"))
+
+    def reset(root_context):
+        set_matched_state(matched, root_context, position, observation)
+
+    logs = {"position_measured": position, "sample": station.GetOutputPort("arm.sample"),
+            "observed_x": matched.GetOutputPort("x"), "observed_y": matched.GetOutputPort("observation")}
+    return matched.GetOutputPort("x"), matched.GetOutputPort("observation"), reset, logs
+
+
+def _add_kalman_pathway(builder, station, ctx, obs_model, observation: OutputPort):
     """the torque map at x_d with the mass estimate of a Kalman filter on ``observation`` whose
-    model ``obs_model`` is evaluated at the measured sample (inside the filter's update)."""
+    model ``obs_model`` is evaluated at the measured sample (inside the filter's update); the
+    sample and the observation lag-matched (:func:`_matched_observation`)."""
     dt = ctx.config.scene.time_step
     control = ctx.config.control
     k = control.kalman
     tmap = _planned_torque_map(builder, ctx)
+    x_port, observation, matched_reset, logs = _matched_observation(builder, station, ctx, observation, "kalman")
     if control.estimator == "exact":
         kalman = builder.AddNamedSystem("kalman", KalmanMassEstimator(
             obs_model.n_out, time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega, observation_model=obs_model,
             period_steps=control.estimator_period_steps))
-        _connect_samples(builder, kalman, {"x": station.GetOutputPort("arm.sample"), "observation": observation}, ctx)
+        _connect_samples(builder, kalman, {"x": x_port, "observation": observation}, ctx)
     elif control.estimator == "linearized":
         kalman = builder.AddNamedSystem("kalman", make_linearized_kalman(obs_model, ctx.x_desired, dt, k.Omega))
         builder.Connect(observation, kalman.GetInputPort("observation"))
-        builder.Connect(station.GetOutputPort("arm.sample"), kalman.GetInputPort("x"))
+        builder.Connect(x_port, kalman.GetInputPort("x"))
     else:
         raise ValueError(f"unknown control.estimator {control.estimator!r}; valid: exact, linearized")
     builder.Connect(kalman.GetOutputPort("mass"), tmap.GetInputPort("mass"))
@@ -241,8 +270,10 @@ def _add_kalman_pathway(builder, station, ctx, obs_model: LinearInMassModel, obs
 
     def reset(root_context, config):
         kalman.set_initial(kalman.GetMyMutableContextFromRoot(root_context), MassPrior.of(config.control.kalman))
+        if matched_reset is not None:
+            matched_reset(root_context)
 
-    return StrategyParts(tmap.GetOutputPort("tau"), estimate.get_output_port(0), reset)
+    return StrategyParts(tmap.GetOutputPort("tau"), estimate.get_output_port(0), reset, logs)
 
 
 @strategy("dynamics", needs=("torque",), estimates_mass=True, label="dynamics", color="tab:blue", cost_hint=0.26)
@@ -254,6 +285,21 @@ def add_dynamics(builder, station, ctx):
           linestyle="--", cost_hint=0.29)
 def add_tactile(builder, station, ctx):
     return _add_kalman_pathway(builder, station, ctx, ctx.models.sensor, station.GetOutputPort("tactile.s"))
+
+
+@strategy("fused", needs=("torque", "sensor"), estimates_mass=True, label="fused (torque + pads)", color="tab:olive",
+          linestyle="-", cost_hint=0.4)
+def add_fused(builder, station, ctx):
+    """The torque map at x_d with m_hat from one Kalman filter whose observation stacks the
+    measured torque and the pad readings, [tau; s] = [g_tau; s0] + m [h_tau; phi], each output
+    weighed by its own Sigma (the map's confidence and the sensing model's noise; beyond the
+    paper)."""
+    n = station.n_joints
+    stacked = builder.AddNamedSystem("torque_and_pads", Multiplexer([n, len(station.scene.pad_joints)]))
+    builder.Connect(station.GetOutputPort("arm.torque_measured"), stacked.get_input_port(0))
+    builder.Connect(station.GetOutputPort("tactile.s"), stacked.get_input_port(1))
+    model = StackedInMassModel([ctx.models.torque, ctx.models.sensor])
+    return _add_kalman_pathway(builder, station, ctx, model, stacked.get_output_port(0))
 
 
 def _direct_sensitivity(models):

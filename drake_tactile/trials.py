@@ -130,6 +130,7 @@ def _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall):
               "tau": tau, "tau_oracle": tau_or, "s": logs["s"].data().T[1:n_steps + 1]}
     nq = rig.scene.plant.num_positions()
     traces["q"] = state[:, :nq].astype(np.float32)
+    traces["v_arm"] = state[:, [nq + j.velocity_start() for j in rig.scene.arm_joints]]
     traces["object_offset"] = state[:, [j.position_start() for j in rig.scene.mount_joints]]
     if rig.scene.hinge is not None:
         traces["hinge"] = state[:, rig.scene.hinge.position_start()]

@@ -58,13 +58,20 @@ class ModelBasedConfig:
 
 
 
+OBSERVATION_FILTER_HZ = {"ideal": 0.0, "realistic": 10.0}
+"""The default ``control.observation_filter_hz`` per sensing model: off for the ideal model's exact
+signals; under realistic sensing chosen on the validation trajectories (docs/defaults.md,
+"Matched observations")."""
+
+
 @dataclass
 class ControlConfig:
     """The composite test controller (paper 6.4) and the test-time measurement noise."""
     RULES: ClassVar[dict] = {
         "feedback_fraction": Rule(low=0.0, sentinel=-1.0), "fixed_mass": NONNEGATIVE,
         "torque_model_std": NONNEGATIVE, "sensor_model_std": NONNEGATIVE, "object_loss_m": POSITIVE,
-        "estimator": Rule(choices=("exact", "linearized")), "estimator_period_steps": Rule(low=1)}
+        "estimator": Rule(choices=("exact", "linearized")), "estimator_period_steps": Rule(low=1),
+        "observation_filter_hz": Rule(low=0.0, high=250.0, sentinel=-1.0)}
     """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
 
 
@@ -89,6 +96,15 @@ class ControlConfig:
     learned map at the measured sample every step (the paper; one Python callback a step),
     ``linearized`` expands it to first order about the planned path and runs in C++
     (systems/linearized_kalman.py; several times cheaper a step)."""
+    observation_filter_hz: float = -1.0
+    """Cutoff f [Hz] of the matched filter of the Kalman filters of ``dynamics``, ``tactile``
+    and ``fused`` (systems/matched_observation.py): the measured positions and the observation
+    (torque, pads) pass through the same two first-order low-passes at f, and the sample's
+    velocity and acceleration are the filtered positions' differences, so the model's side and
+    the measured side of the observation lag alike and the acceleration's noise is averaged
+    out; 0: off, the station's sample (positions unfiltered, velocity and acceleration lagging
+    by different amounts) against the unfiltered observation (the paper's pairing); -1: the
+    sensing model's default (:data:`OBSERVATION_FILTER_HZ`, filled in by ``resolve``)."""
     estimator_period_steps: int = 1
     """N: the mass estimators of ``dynamics`` and ``tactile`` (the exact filter), ``inertial``
     and ``tactile_physics`` update every N plant steps on the N samples since their last
