@@ -52,12 +52,12 @@ class LwprParams:
 
 
 INPUT_FILTER_HZ = {"ideal": {"torque": 0.0, "sensor": 0.0, "direct": 0.0, "direct_structured": 0.0},
-                   "realistic": {"torque": 0.0, "sensor": 0.0, "direct": 10.0, "direct_structured": 10.0}}
+                   "realistic": {"torque": 20.0, "sensor": 10.0, "direct": 10.0, "direct_structured": 10.0}}
 """The default of each map's ``learning.<kind>_input_filter_hz`` per sensing model: none for
 the exact signals of the ideal model; under realistic sensing chosen on the validation
-trajectories for the direct maps (docs/direct_map.md, "Realistic sensing"). The torque and sensor maps keep the
-recorded samples: the Kalman filters of ``dynamics`` and ``tactile`` evaluate them at the
-measured, causal sample, and a map fitted to lag-free data is worse there (docs/direct_map.md)."""
+trajectories (the direct maps: docs/direct_map.md, "Realistic sensing"; the torque and sensor
+maps together with the Kalman filters' matched observation, ``control.observation_filter_hz``:
+docs/defaults.md, "Learning from a real robot's signals")."""
 
 
 @dataclass
