@@ -22,14 +22,14 @@ def test_quick_run_writes_metrics(task, tmp_path):
                            "--out", str(out)], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     metrics = json.loads((out / "metrics.json").read_text())
-    strategies = {"pid_low_gain", "dynamics", "tactile", "direct", "direct_structured", "oracle", "inertial",
+    strategies = {"pid_low_gain", "dynamics", "tactile", "fused", "direct", "direct_structured", "oracle", "inertial",
                   "tactile_physics"} | (
         {"fixed_mass"} if task == "ball" else set())
     assert {r["strategy"] for r in metrics["trials"]} == strategies
     for r in metrics["trials"]:
         assert REQUIRED <= set(r)
         assert math.isfinite(r["ee_tracking_rmse_m"]) and r["ee_tracking_rmse_m"] >= 0
-        assert (r["mass_nmse"] is None) == (r["strategy"] not in ("dynamics", "tactile", "inertial", "tactile_physics"))
+        assert (r["mass_nmse"] is None) == (r["strategy"] not in ("dynamics", "tactile", "fused", "inertial", "tactile_physics"))
     # the oracle is exact inverse dynamics: it must track far better than low-gain PID
     rmse = {r["strategy"]: r["ee_tracking_rmse_m"] for r in metrics["trials"]}
     assert rmse["oracle"] < 0.1 * rmse["pid_low_gain"]
