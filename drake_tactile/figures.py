@@ -229,7 +229,9 @@ def estimate_series(trace: dict, time_step: float, offline_hz: float) -> dict:
     (the plant's v_k and step acceleration (v_{k+1} - v_k) / dt), ``causal`` (the station's
     sample: v^ and a^ by the causal filtered differences), ``offline`` (the measured positions
     through :func:`drake_tactile.dataset.offline_estimates` at ``offline_hz``, as the maps'
-    training data) and ``kalman`` (the matched filter's sample, what the Kalman filter reads).
+    training data; its central differences describe the motion half a step after the plant's
+    semi-implicit v_k and a_k, tests/test_matched_observation.py) and ``kalman`` (the matched
+    filter's sample, what the Kalman filter reads).
     Each value a pair (v (n - 2, 3), a (n - 2, 3)); also ``t`` (n - 2)."""
     from drake_tactile.dataset import offline_estimates
 

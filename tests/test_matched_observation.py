@@ -179,3 +179,35 @@ def test_stacked_model_refuses_parts_that_do_not_share_x_or_masses():
     np.testing.assert_allclose(s.noise_var, [1e-4, 1e-4])
     g, h, c1, c2 = s.components(np.array([0.1, 0.2]))
     np.testing.assert_allclose(g, np.repeat(a.components(np.array([0.1, 0.2]))[0], 2))
+
+
+def test_estimate_series_aligns_every_estimate_with_the_step_it_describes():
+    """A trace of exact signals in the trials' alignment (row i logged at t_{i+1}: v_arm = v_{i+1},
+    sample and observed_x = step i, position_measured = q_{i+1}) gives causal = kalman = truth
+    exactly. The offline estimate (central differences of the filtered positions,
+    dataset.offline_estimates) describes the motion half a step later than the plant's
+    semi-implicit v_k = (q_k - q_{k-1}) / dt and a_k = (v_{k+1} - v_k) / dt: it equals their
+    means over steps k and k + 1 to the 20 Hz filter's gain at 1-2 Hz (1 - 1e-4)."""
+    from drake_tactile.figures import estimate_series
+
+    n = 3000
+    t = np.arange(n + 2) * DT
+    v = np.stack([np.sin(2 * np.pi * t), np.cos(2 * np.pi * t), 0.5 * np.sin(4 * np.pi * t)], axis=1)
+    q = np.cumsum(v, axis=0) * DT                              # q_k = q_{k-1} + dt v_k
+    a = np.vstack([np.diff(v, axis=0) / DT, np.zeros(3)])      # a_k of step k
+    x = np.hstack([q, v, a])
+    trace = {"v_arm": v[1:n + 1], "sample": x[:n], "observed_x": x[:n], "position_measured": q[1:n + 1]}
+    series = estimate_series(trace, DT, 20.0)
+    for name in ("causal", "kalman"):
+        np.testing.assert_array_equal(series[name][0], series["truth"][0])
+        np.testing.assert_array_equal(series[name][1], series["truth"][1])
+    inner = slice(200, -200)
+    for i in (0, 1):
+        truth = series["truth"][i]
+        half_step_later = 0.5 * (truth[:-1] + truth[1:])
+        off = series["offline"][i][:-1]
+        assert np.abs(off[inner] - half_step_later[inner]).max() < 2e-4 * np.abs(truth).max()
+        # and against the truth itself the half step shows: omega dt / 2 of the amplitude
+        assert np.abs(off[inner] - truth[:-1][inner]).max() > 2e-3 * np.abs(truth).max()
+    with pytest.raises(ValueError, match="position_measured"):
+        estimate_series({"v_arm": v}, DT, 20.0)
