@@ -287,7 +287,7 @@ def add_tactile(builder, station, ctx):
     return _add_kalman_pathway(builder, station, ctx, ctx.models.sensor, station.GetOutputPort("tactile.s"))
 
 
-@strategy("fused", needs=("torque", "sensor"), estimates_mass=True, label="fused (torque + pads)", color="tab:olive",
+@strategy("fused", needs=("torque", "sensor"), estimates_mass=True, label="fused (torque + pads)", color="tab:cyan",
           linestyle="-", cost_hint=0.4)
 def add_fused(builder, station, ctx):
     """The torque map at x_d with m_hat from one Kalman filter whose observation stacks the
