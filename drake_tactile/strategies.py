@@ -19,6 +19,9 @@ dynamics       the torque map at x_d with m_hat; m_hat from a KalmanMassEstimato
                measured torque and the torque model at the measured sample (eqs. 9-11)
 tactile        the torque map at x_d with m_hat; m_hat from a KalmanMassEstimator fed the
                pad readings and the sensor model at the measured sample (eqs. 14, 10-11)
+fused          the torque map at x_d with m_hat; m_hat from one KalmanMassEstimator fed the
+               measured torque and the pad readings stacked, the two maps' models stacked
+               (StackedInMassModel; beyond the paper)
 direct         DirectMap (x_d, s) -> tau, no inference (sec. 5)
 direct_struc.  mu_0(x_d) + T(q_d) s: a learned arm part and the pads' spring forces through
                the hand's Jacobian (beyond the paper; structured_direct.py), no inference
@@ -32,8 +35,10 @@ tactile_phys.  Drake's inverse dynamics with a ball of mass m_hat at the grasp c
 =============  ==================================================================
 
 The Kalman filter's observation of step k (torque tau_k, or the pad reading at its end)
-is paired with the measured sample x_k of that step (``arm.sample``); its estimate feeds
-the feed-forward from the next step on.
+is paired with the measured sample x_k of that step (``arm.sample``), or, with
+``control.observation_filter_hz`` > 0 (the realistic default), both pass through the matched
+filter first (systems/matched_observation.py); its estimate feeds the feed-forward from the
+next step on.
 
 Speed (benchmarks/step_cost.py): the station, the PD without integral term, and the
 the torque map at x_d (g(x_d), h(x_d) computed per step before the run and g + m h formed from
