@@ -211,3 +211,35 @@ def test_estimate_series_aligns_every_estimate_with_the_step_it_describes():
         assert np.abs(off[inner] - truth[:-1][inner]).max() > 2e-3 * np.abs(truth).max()
     with pytest.raises(ValueError, match="position_measured"):
         estimate_series({"v_arm": v}, DT, 20.0)
+
+
+def test_estimates_figure_cli_draws_a_saved_trace_and_refuses_bad_input(tmp_path):
+    """experiments/estimates_figure.py on a run folder of one synthetic trace: 0 and a PNG;
+    a joint, window or folder it cannot draw: exit 2 (drake_tactile/cli.py)."""
+    import importlib.util
+    from pathlib import Path
+
+    import yaml
+
+    spec = importlib.util.spec_from_file_location(
+        "estimates_figure", Path(__file__).resolve().parent.parent / "experiments" / "estimates_figure.py")
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    n = 2000
+    t = np.arange(n + 2) * DT
+    v = np.stack([np.sin(2 * np.pi * t), np.cos(2 * np.pi * t), 0.5 * np.sin(4 * np.pi * t)], axis=1)
+    q = np.cumsum(v, axis=0) * DT
+    a = np.vstack([np.diff(v, axis=0) / DT, np.zeros(3)])
+    x = np.hstack([q, v, a])
+    run = tmp_path / "run"
+    (run / "traces").mkdir(parents=True)
+    (run / "config.yaml").write_text(yaml.safe_dump({
+        "learning": {"torque_input_filter_hz": 20.0, "sensor_input_filter_hz": 10.0},
+        "scene": {"plant": {"time_step": DT}}, "control": {"observation_filter_hz": 10.0}}))
+    np.savez(run / "traces" / "dynamics_traj0.95_trial0.npz", v_arm=v[1:n + 1], sample=x[:n], observed_x=x[:n],
+             position_measured=q[1:n + 1])
+    out = tmp_path / "fig.png"
+    assert tool.main([str(run), "--out", str(out)]) == 0 and out.stat().st_size > 1000
+    for bad in (["--joint", "4"], ["--window", "1.5,1.0"], ["--window", "10,20"], ["--trajectory", "0.9"]):
+        assert tool.main([str(run), "--out", str(out)] + bad) == 2
+    assert tool.main([str(tmp_path / "missing")]) == 2

@@ -92,7 +92,7 @@ class ControlConfig:
     model_based: ModelBasedConfig = field(default_factory=ModelBasedConfig)
     """The estimators of ``inertial`` and ``tactile_physics``."""
     estimator: str = "exact"
-    """The Kalman mass estimator of ``dynamics`` and ``tactile``: ``exact`` evaluates the
+    """The Kalman mass estimator of ``dynamics``, ``tactile`` and ``fused``: ``exact`` evaluates the
     learned map at the measured sample every step (the paper; one Python callback a step),
     ``linearized`` expands it to first order about the planned path and runs in C++
     (systems/linearized_kalman.py; several times cheaper a step)."""
@@ -106,7 +106,7 @@ class ControlConfig:
     by different amounts) against the unfiltered observation (the paper's pairing); -1: the
     sensing model's default (:data:`OBSERVATION_FILTER_HZ`, filled in by ``resolve``)."""
     estimator_period_steps: int = 1
-    """N: the mass estimators of ``dynamics`` and ``tactile`` (the exact filter), ``inertial``
+    """N: the mass estimators of ``dynamics``, ``tactile`` and ``fused`` (the exact filter), ``inertial``
     and ``tactile_physics`` update every N plant steps on the N samples since their last
     update, buffered in C++ (systems/sample_buffer.py): the per-step filter's estimate at every
     N-th step, held between (the feed-forward's estimate up to N - 1 steps old); 1: every step.

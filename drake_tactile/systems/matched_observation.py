@@ -15,8 +15,10 @@ at t_k do not lag at all. A Kalman filter that compares the torque with a model 
 that sample compares signals of different instants.
 
 :func:`make_matched_observation` gives the filter a sample and an observation that all pass
-through the same linear filter F (the station's own acceleration chain F_a F_v, so the
-acceleration is the station's a^ itself). With q^f = F[q^] (the measured positions filtered),
+through the same linear filter F, two first-order low-passes at f_1 and f_2 (the strategies
+use one cutoff, ``control.observation_filter_hz``, for both; with the station's own f_v and f_a
+the acceleration would be the station's a^ itself). With q^f = F[q^] (the measured positions
+filtered),
 
     x_k^m = [q^f_{k-1}, D q^f_{k-1}, D^2 q^f_k] = F applied to (q, v, a) of step k-1,
     y_k^m = F[y]_k                               (the torque of step k-1, or the pads at t_k),
