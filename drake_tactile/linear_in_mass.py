@@ -94,7 +94,33 @@ def _input_dim(reg):
     return None
 
 
-class LinearInMassModel:
+class _LinearInMass:
+    """What every linear-in-mass observation model derives from its ``components(x)`` -> (g, h,
+    c1, c2) and its ``m1``, ``m2``, ``noise_var``: Sigma at a mass, (g, h), y at a mass."""
+
+    def variance_from_conf(self, c1, c2, m):
+        """Sigma diagonal at mass m from the two confidence bounds (module doc)."""
+        lam = (float(m) - self.m1) / (self.m2 - self.m1)
+        a, b = (1.0 - lam) * c1, lam * c2
+        return a * a + b * b + self.noise_var
+
+    def evaluate(self, x):
+        """(g, h) at x, each of length n_out."""
+        g, h, _, _ = self.components(x)
+        return g, h
+
+    def variance(self, x, m):
+        """Sigma diagonal (length n_out) at x and mass m."""
+        _, _, c1, c2 = self.components(x)
+        return self.variance_from_conf(c1, c2, m)
+
+    def predict(self, x, m):
+        """y = g(x) + m h(x) at one point x."""
+        g, h = self.evaluate(x)
+        return g + float(m) * h
+
+
+class LinearInMassModel(_LinearInMass):
     """y(x, m) = g(x) + m h(x) from regressors ``reg1`` at m1 and ``reg2`` at m2.
 
     Args:
@@ -218,29 +244,8 @@ class LinearInMassModel:
         Jh = (J2 - J1) / (self.m2 - self.m1)
         return J1 - self.m1 * Jh, Jh
 
-    def variance_from_conf(self, c1, c2, m):
-        """Sigma diagonal at mass m from the two confidence bounds (module doc)."""
-        lam = (float(m) - self.m1) / (self.m2 - self.m1)
-        a, b = (1.0 - lam) * c1, lam * c2
-        return a * a + b * b + self.noise_var
 
-    def evaluate(self, x):
-        """(g, h) at x, each of length n_out."""
-        g, h, _, _ = self.components(x)
-        return g, h
-
-    def variance(self, x, m):
-        """Sigma diagonal (length n_out) at x and mass m."""
-        _, _, c1, c2 = self.components(x)
-        return self.variance_from_conf(c1, c2, m)
-
-    def predict(self, x, m):
-        """y = g(x) + m h(x) at one point x."""
-        g, h = self.evaluate(x)
-        return g + float(m) * h
-
-
-class StackedInMassModel:
+class StackedInMassModel(_LinearInMass):
     """Several linear-in-mass models of one input x stacked into one observation,
     y = [y_a; y_b; ...] = [g_a; g_b; ...] + m [h_a; h_b; ...] (the torque and the pads' model
     in one Kalman update: strategy ``fused``). Every part keeps its own confidence and
@@ -283,21 +288,3 @@ class StackedInMassModel:
 
     def jacobians_batch(self, X):
         return tuple(np.concatenate(a, axis=1) for a in zip(*(p.jacobians_batch(X) for p in self.parts)))
-
-    def variance_from_conf(self, c1, c2, m):
-        """Sigma diagonal at mass m (:meth:`LinearInMassModel.variance_from_conf`'s formula)."""
-        lam = (float(m) - self.m1) / (self.m2 - self.m1)
-        a, b = (1.0 - lam) * np.asarray(c1), lam * np.asarray(c2)
-        return a * a + b * b + self.noise_var
-
-    def evaluate(self, x):
-        g, h, _, _ = self.components(x)
-        return g, h
-
-    def variance(self, x, m):
-        _, _, c1, c2 = self.components(x)
-        return self.variance_from_conf(c1, c2, m)
-
-    def predict(self, x, m):
-        g, h = self.evaluate(x)
-        return g + float(m) * h
