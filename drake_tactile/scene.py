@@ -73,6 +73,15 @@ def model_url(filename: str) -> str:
     return f"package://drake_tactile/{filename}"
 
 
+def _model_text(path: Path) -> str:
+    """The SDF file's text, parsed from memory: the models reference no other file, and
+    ``Parser.AddModels`` of a file or URL costs ~65 ms a call (measured on Drake 1.51 and
+    1.58) against ~3 ms for the same text, and every rig builds a scene."""
+    if not path.is_file():
+        raise FileNotFoundError(f"model file not found: {path}")
+    return path.read_text()
+
+
 def plant_config(config: SceneConfig) -> MultibodyPlantConfig:
     """``config.plant``, checked: the settings that keep the pads linear in mass (module
     docstring). With sampled output ports (Drake's default) a system that reads the state
@@ -165,13 +174,10 @@ def build_scene(builder: DiagramBuilder, config: SceneConfig | None = None) -> S
         raise ValueError("pad_stiffness and finger_preload must be > 0, pad_damping >= 0")
     plant, scene_graph = AddMultibodyPlant(plant_config(config), builder)
     parser = Parser(plant)
-    parser.package_map().Add("drake_tactile", str(MODELS_DIR))
-    (arm,) = parser.AddModels(url=model_url("lwr3.sdf"))
-    (gripper,) = parser.AddModels(url=model_url("tactile_gripper.sdf"))
-    if Path(spec.object_sdf).is_absolute():
-        (obj,) = parser.AddModels(file_name=spec.object_sdf)
-    else:
-        (obj,) = parser.AddModels(url=model_url(spec.object_sdf))
+    (arm,) = parser.AddModelsFromString(_model_text(MODELS_DIR / "lwr3.sdf"), "sdf")
+    (gripper,) = parser.AddModelsFromString(_model_text(MODELS_DIR / "tactile_gripper.sdf"), "sdf")
+    object_file = Path(spec.object_sdf) if Path(spec.object_sdf).is_absolute() else MODELS_DIR / spec.object_sdf
+    (obj,) = parser.AddModelsFromString(_model_text(object_file), "sdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("lwr_link_0", arm), RigidTransform())
     plant.WeldFrames(
         plant.GetFrameByName("flange", arm), plant.GetFrameByName("gripper_palm", gripper), RigidTransform()
@@ -313,6 +319,26 @@ def settled_state(
     (default Drake's -9.81 z) replaces gravity in that private copy: g - a gives the
     quasi-static state of a hand accelerating at a (the equivalence principle).
     """
+    q_arm = np.asarray(q_arm, dtype=float)
+    key = (dump_config(config), q_arm.tobytes(), float(mass), float(tol),
+           None if gravity_W is None else np.asarray(gravity_W, dtype=float).tobytes())
+    x = _SETTLED.get(key)
+    if x is None:
+        x = _settled_state(config, q_arm, mass, tol, gravity_W)
+        x.flags.writeable = False
+        if len(_SETTLED) >= _SETTLED_MAX:
+            _SETTLED.pop(next(iter(_SETTLED)))
+        _SETTLED[key] = x
+    return x.copy()
+
+
+_SETTLED: dict = {}
+_SETTLED_MAX = 512
+"""Settled states by (config, pose, mass, tol, gravity): a settle is deterministic, and every
+trial of a (strategy, trajectory) and every strategy on it starts from the same one."""
+
+
+def _settled_state(config: SceneConfig, q_arm, mass: float, tol: float, gravity_W) -> np.ndarray:
     scene, diagram, simulator = _settle_rig(config)
     plant = scene.plant
     default_gravity = plant.gravity_field().gravity_vector().copy()

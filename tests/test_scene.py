@@ -77,3 +77,37 @@ def test_static_force_balance_within_2_percent(scene):
     g = scene.plant.gravity_field().gravity_vector()
     total = pad_forces_world(scene, ctx).sum(axis=0)
     assert np.linalg.norm(total + applied * g) / (applied * 9.81) < 0.02
+
+
+def test_the_scene_parsed_from_memory_is_the_scene_parsed_from_its_files(scene):
+    # build_scene parses the SDF text (Parser.AddModels of a file costs ~20x more): the same
+    # bodies with the same inertias, joints and default state as Drake's file parser gives.
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+    from drake_tactile.scene import MODELS_DIR, model_url
+    from drake_tactile.tasks import task_spec
+
+    plant = MultibodyPlant(1e-3)
+    parser = Parser(plant)
+    parser.package_map().Add("drake_tactile", str(MODELS_DIR))
+    for f in ("lwr3.sdf", "tactile_gripper.sdf", task_spec(scene.task).object_sdf):
+        parser.AddModels(url=model_url(f))
+    ours = scene.plant
+    for i in range(1, plant.num_bodies()):  # the world body (0) has no inertia
+        body = plant.get_body(type(plant.world_body().index())(i))
+        mine = ours.GetBodyByName(body.name(), ours.GetModelInstanceByName(plant.GetModelInstanceName(body.model_instance())))
+        a, b = body.default_spatial_inertia(), mine.default_spatial_inertia()
+        assert a.get_mass() == b.get_mass() and np.array_equal(a.get_com(), b.get_com())
+        assert np.array_equal(a.CalcRotationalInertia().CopyToFullMatrix3(), b.CalcRotationalInertia().CopyToFullMatrix3())
+    assert {plant.get_joint(j).name() for j in plant.GetJointIndices()} <= {
+        ours.get_joint(j).name() for j in ours.GetJointIndices()}
+
+
+def test_settled_states_are_remembered_and_handed_out_as_copies(scene):
+    q = [0.1, 0.5, 1.2]
+    first = settled_state(scene.config, q, 0.02)
+    first[:] = np.nan  # the caller's copy: the remembered state is not touched
+    again = settled_state(scene.config, q, 0.02)
+    assert np.all(np.isfinite(again))
+    from drake_tactile.scene import _settled_state  # the settle itself, run afresh
+    assert np.array_equal(again, _settled_state(scene.config, np.asarray(q, float), 0.02, 1e-6, None))
