@@ -301,6 +301,336 @@ def probe_modes(P: Probes):
             ", ".join(f"{k}: {v}" for k, v in modes.items()), ok, "expected 0o644")
 
 
+
+# ---------------------------------------------------------------------------- bounds, files, pool, messages
+# Resource probes run under a small memory limit and a short timeout, and their process group
+# is killed after it: a tool without its bound is stopped, never a real runaway.
+
+LIMITED = "prlimit --as=4000000000 --nproc=400 --"
+"""4 GB of address space and 400 processes for the resource probes."""
+
+
+def _quick_run(P: Probes, task: str = "ball") -> Path:
+    """A finished quick run of pid_low_gain and dynamics (traces, config.yaml), made once."""
+    out = P.scratch / f"run_{task}"
+    if not (out / "metrics.json").is_file():
+        code, err, _ = P.run(f"{P.tool('run_diagram')} --task {task} --quick --strategies pid_low_gain,dynamics "
+                             f"--out {out}")
+        if code != 0:
+            raise RuntimeError(f"the quick {task} run failed ({code}): {last_line(err)}")
+    return out
+
+
+def _trace(P: Probes, task: str = "ball") -> Path:
+    return sorted((_quick_run(P, task) / "traces").glob("dynamics_*.npz"))[0]
+
+
+def _run_group(P: Probes, cmd: str, timeout: float, cwd=None):
+    """``cmd`` in its own process group, killed (the whole group) after ``timeout`` s;
+    (exit code or "timeout", stderr, wall s, peak RSS [MB] of the group's processes)."""
+    proc = subprocess.Popen(shlex.split(cmd), cwd=cwd or P.scratch, env=P.env, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    t0, peak, err = time.perf_counter(), 0.0, ""
+    while proc.poll() is None and time.perf_counter() - t0 < timeout:
+        ps = subprocess.run(["ps", "-o", "rss=", "-g", str(proc.pid)], capture_output=True, text=True).stdout.split()
+        peak = max(peak, sum(int(x) for x in ps) / 1024)
+        time.sleep(0.2)
+    code = proc.poll()
+    if code is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        code = "timeout"
+    err = proc.stderr.read()
+    return code, err, time.perf_counter() - t0, peak
+
+
+def probe_replay_fps_huge(P: Probes):
+    trace = _trace(P)
+    code, err, wall, peak = _run_group(P, f"{LIMITED} {P.tool('replay')} --trace {trace} --fps 1e9 "
+                                          f"--out {P.scratch}/x.html", timeout=60)
+    return ("replay.py --trace T --fps 1e9 --out x.html", code, last_line(err),
+            one_line_error(code, err) and wall < 20 and peak < 1024,
+            f"{wall:.1f} s, peak {peak:.0f} MB (a bound, checked before any work)")
+
+
+def probe_replay_fps_inf(P: Probes):
+    code, err, wall, peak = _run_group(P, f"{LIMITED} {P.tool('replay')} --trace {_trace(P)} --fps inf "
+                                          f"--out {P.scratch}/x.html", timeout=60)
+    return ("replay.py --trace T --fps inf", code, last_line(err), one_line_error(code, err) and "--fps" in err,
+            f"{wall:.1f} s, peak {peak:.0f} MB")
+
+
+def probe_sweep_workers_huge(P: Probes):
+    target = P.scratch / "a_file"
+    target.write_text("mine\n")
+    code, err, wall, peak = _run_group(P, f"{LIMITED} {P.tool('sweep')} --task ball --strategies pid_low_gain "
+                                          f"--grid trials=1 --workers 10000 --out {target}", timeout=30)
+    same = target.read_text() == "mine\n"
+    return ("sweep.py ... --workers 10000 --out FILE", code, last_line(err),
+            one_line_error(code, err) and "--workers" in err and wall < 15 and peak < 1024 and same,
+            f"{wall:.1f} s, peak {peak:.0f} MB, the file byte-identical: {same}")
+
+
+def probe_sweep_out_file_w1(P: Probes):
+    target = P.scratch / "b_file"
+    target.write_text("mine\n")
+    code, err, wall, peak = _run_group(P, f"{P.tool('sweep')} --task ball --strategies pid_low_gain --grid trials=1 "
+                                          f"--workers 1 --out {target}", timeout=120)
+    same = target.read_text() == "mine\n"
+    return ("sweep.py ... --workers 1 --out FILE", code, last_line(err),
+            one_line_error(code, err) and wall < 8 and same, f"{wall:.1f} s (refused before any work: < 8 s)")
+
+
+def probe_trials_huge(P: Probes):
+    out = P.scratch / "out_trials"
+    code, err, wall, _ = _run_group(P, f"{P.tool('run_diagram')} {QUICK} --trials 100000 --out {out}", timeout=60)
+    return ("run_diagram.py --quick ... --trials 100000", code, last_line(err),
+            one_line_error(code, err) and "trials" in last_line(err) and not out.exists(), f"{wall:.1f} s")
+
+
+def probe_masses_huge(P: Probes):
+    code, err, wall, _ = _run_group(P, f"{P.tool('collect_data')} --task ball --masses 1e9 --set data.max_steps=50 "
+                                       f"--out {P.scratch}/data_huge", timeout=60)
+    return ("collect_data.py --masses 1e9", code, last_line(err),
+            one_line_error(code, err) and "--masses" in err and not (P.scratch / "data_huge").exists(),
+            f"{wall:.1f} s")
+
+
+def probe_push_after_end(P: Probes):
+    out = P.scratch / "out_push_end"
+    code, err, wall = P.run(f"{P.tool('run_diagram')} {QUICK} --set disturbance.start_s=100 "
+                            f"--set disturbance.force_N=[0.3,0,0] --set disturbance.duration_s=0.1 --out {out}")
+    return ("run_diagram.py --quick ... --set disturbance.start_s=100 (a 0.4 s trial)", code, last_line(err),
+            one_line_error(code, err) and "disturbance.start_s" in err and not out.exists(), f"{wall:.1f} s")
+
+
+def _model_files(P: Probes, pattern: str) -> list[Path]:
+    return sorted((P.clone / ".cache" / "models").glob(pattern))
+
+
+def _eval_probe(content: str, label: str):
+    def probe(P: Probes):
+        _quick_run(P)
+        evals = _model_files(P, "torque*.eval_*.json")
+        if not evals:
+            return (label, "-", "", False, "the quick run left no evaluation file")
+        evals[0].write_text(content)
+        out = P.scratch / f"out_eval_{hashlib.sha1(content.encode()).hexdigest()[:6]}"
+        code, err, _ = P.run(f"{P.tool('run_diagram')} --task ball --quick --strategies pid_low_gain,dynamics "
+                             f"--out {out}")
+        line = next((ln.strip() for ln in err.splitlines() if "unusable" in ln and evals[0].name in ln), "")
+        metrics = json.loads((out / "metrics.json").read_text()) if (out / "metrics.json").is_file() else {}
+        whole = [v.get("nmse_whole_trajectory") for v in metrics.get("regression", {}).values()]
+        finite = bool(whole) and all(isinstance(w, list) and all(isinstance(x, float) for x in w) for w in whole)
+        return (label, code, line or last_line(err), code == 0 and bool(line) and finite,
+                f"reported and recomputed: {bool(line)}; every nmse_whole_trajectory finite: {finite}")
+    probe.__name__ = "probe_eval_" + label
+    return probe
+
+
+def probe_nan_data(P: Probes):
+    """A cached recording whose torques are 1e200 times too large, digest updated: a clear
+    error naming the recording (exit 2), not a crash of the page and not a retrain loop."""
+    import numpy as np
+
+    _quick_run(P)
+    files = sorted((P.clone / ".cache" / "data").glob("ball_m0.0050_*.npz"))
+    if not files:
+        return ("torques x 1e200 in a cached recording", "-", "", False, "no cached recording")
+    path = files[0]
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["tau"] = arrays["tau"] * 1e200
+    import io
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    path.write_bytes(buf.getvalue())
+    meta = json.loads(path.with_suffix(".json").read_text())
+    meta["npz_sha256"] = hashlib.sha256(buf.getvalue()).hexdigest()
+    meta["bytes"] = len(buf.getvalue())
+    path.with_suffix(".json").write_text(json.dumps(meta))
+    codes = []
+    for k in range(2):
+        code, err, _ = P.run(f"{P.tool('run_diagram')} --task ball --quick --strategies pid_low_gain,dynamics "
+                             f"--out {P.scratch}/out_nan{k}")
+        codes.append(code)
+    ok = codes == [2, 2] and one_line_error(code, err) and path.name in err and "retrain" not in err
+    return ("a cached recording with torques x 1e200 (digest updated), run twice", codes, last_line(err), ok,
+            "exit 2 naming the recording both times")
+
+
+def probe_replay_tmp_symlink(P: Probes):
+    trace = _trace(P)
+    folder = P.scratch / "symlinked"
+    folder.mkdir(exist_ok=True)
+    victim = folder / "victim.txt"
+    victim.write_text("precious\n")
+    (folder / "x.html.tmp").symlink_to(victim)
+    code, err, _ = P.run(f"{P.tool('replay')} --trace {trace} --out {folder / 'x.html'}")
+    out = folder / "x.html"
+    intact = victim.read_text() == "precious\n"
+    regular = out.is_file() and not out.is_symlink()
+    return ("replay.py --out x.html with x.html.tmp -> victim.txt", code, last_line(err), code == 0 and intact and regular,
+            f"victim byte-identical: {intact}; x.html a regular file: {regular}")
+
+
+def probe_replay_out_dir(P: Probes):
+    folder = user_files(P.scratch / "a_folder")
+    before = tree(folder.parent)
+    code, err, wall = P.run(f"{P.tool('replay')} --trace {_trace(P)} --out {folder}")
+    same = tree(folder.parent) == before
+    return ("replay.py --out DIR (an existing folder)", code, last_line(err), one_line_error(code, err) and same,
+            f"{wall:.1f} s; nothing left beside it: {same}")
+
+
+def probe_replay_out_foreign(P: Probes):
+    notes = P.scratch / "notes.txt"
+    notes.write_text("my notes\n")
+    code, err, _ = P.run(f"{P.tool('replay')} --trace {_trace(P)} --out {notes}")
+    same = notes.read_text() == "my notes\n"
+    return ("replay.py --out notes.txt (a file that is not a replay)", code, last_line(err),
+            one_line_error(code, err) and same, f"notes.txt byte-identical: {same}")
+
+
+def probe_out_symlink(P: Probes):
+    target = P.scratch / "link_target"
+    target.mkdir()
+    link = P.scratch / "LINK"
+    link.symlink_to(target)
+    code, err, _ = P.run(f"{P.tool('run_diagram')} {QUICK} --out {link}")
+    left = sorted(p.name for p in P.scratch.iterdir() if p.name.startswith((".LINK", ".link_target")))
+    ok = code == 0 and link.is_symlink() and (target / "metrics.json").is_file() and not left
+    return ("run_diagram.py --quick ... --out LINK (a symlink to an empty folder)", code, last_line(err), ok,
+            f"LINK still a link: {link.is_symlink()}; the run in its target: {(target / 'metrics.json').is_file()}; "
+            f"left behind: {left}")
+
+
+def probe_lwpr_save_mode(P: Probes):
+    script = ("import os, sys, numpy as np; os.umask(0o022); from drake_tactile.lwpr import LWPR; "
+              "m = LWPR(n_epochs=1).fit(np.random.default_rng(0).random((50, 2)), np.zeros(50)); "
+              "m.save(sys.argv[1]); print(oct(os.stat(sys.argv[1]).st_mode & 0o777))")
+    path = P.scratch / "model.lwpr.npz"
+    r = subprocess.run([PY, "-c", script, str(path)], env=P.env, capture_output=True, text=True, timeout=120)
+    mode = r.stdout.strip()
+    return ("LWPR.save under umask 022", r.returncode, mode or last_line(r.stderr), mode == "0o644", "expected 0o644")
+
+
+def _signal_early(sig, label):
+    def probe(P: Probes):
+        out = P.scratch / f"out_early_{sig}"
+        cmd = f"{P.tool('run_diagram')} --task ball --quick --strategies pid_low_gain --set data.workers=2 --out {out}"
+        proc = subprocess.Popen(shlex.split(cmd), cwd=P.scratch, env=P.env, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        seen, deadline = "", time.time() + 120
+        while "running with" not in seen and time.time() < deadline and proc.poll() is None:
+            seen += proc.stderr.readline()
+        time.sleep(0.3)  # the pool is starting: its workers are importing
+        if sig == signal.SIGINT:
+            os.killpg(proc.pid, sig)
+        else:
+            proc.send_signal(sig)
+        rest = proc.stderr.read()
+        code = proc.wait(timeout=60)
+        lines = [ln for ln in rest.strip().splitlines() if ln.strip() and not ln.startswith(" ")]
+        leftovers = sorted(p.name for p in P.scratch.iterdir() if p.name.startswith(f".{out.name}"))
+        ok = code == 130 and "Traceback" not in rest and len(lines) == 1 and not leftovers and not out.exists()
+        return (label, code, last_line(rest), ok,
+                f"lines after the signal: {len(lines)}; traceback: {'Traceback' in rest}; left behind: {leftovers}")
+    probe.__name__ = f"probe_early_{sig}"
+    return probe
+
+
+def probe_sighup(P: Probes):
+    out = P.scratch / "out_hup"
+    cmd = (f"{P.tool('run_diagram')} --task ball --quick --strategies pid_low_gain,oracle --set data.workers=1 "
+           f"--set test_steps=3000 --trials 4 --out {out}")
+    proc = subprocess.Popen(shlex.split(cmd), cwd=P.scratch, env=P.env, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    seen, deadline = "", time.time() + 300
+    while "[3/4]" not in seen and time.time() < deadline and proc.poll() is None:
+        seen += proc.stderr.readline()
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGHUP)
+    rest = proc.stderr.read()
+    code = proc.wait(timeout=60)
+    leftovers = sorted(p.name for p in P.scratch.iterdir() if p.name.startswith(f".{out.name}"))
+    return ("SIGHUP during the trials (the terminal closed)", code, last_line(rest),
+            code == 130 and not leftovers and not out.exists() and "Traceback" not in rest, f"left behind: {leftovers}")
+
+
+def probe_replay_mismatch(P: Probes):
+    trace = _trace(P, "dumbbell")
+    config = _quick_run(P, "ball") / "config.yaml"
+    code, err, _ = P.run(f"{P.tool('replay')} --trace {trace} --config {config} --out {P.scratch}/mm.html")
+    return ("replay.py --trace <dumbbell trace> --config <ball config.yaml>", code, last_line(err),
+            one_line_error(code, err) and not (P.scratch / "mm.html").exists(), "")
+
+
+def probe_claims_realistic_ideal(P: Probes):
+    run = _quick_run(P)
+    code, err, _ = P.run(f"{P.tool('claims_table')} {run} --realistic {run}")
+    return ("claims_table.py A --realistic A (A: ideal sensing)", code, last_line(err),
+            one_line_error(code, err) and "--realistic" in err, "")
+
+
+def probe_claims_twice(P: Probes):
+    run = _quick_run(P)
+    code, err, _ = P.run(f"{P.tool('claims_table')} {run} {run}")
+    return ("claims_table.py A A", code, last_line(err), one_line_error(code, err) and "twice" in err, "")
+
+
+def probe_compare_disjoint(P: Probes):
+    code, err, _ = P.run(f"{P.tool('compare_runs')} {_quick_run(P, 'ball')} {_quick_run(P, 'dumbbell')}")
+    return ("compare_runs.py BALL DUMBBELL", code, last_line(err), one_line_error(code, err), "")
+
+
+def probe_config_duplicate_key(P: Probes):
+    cfg = P.scratch / "dup.yaml"
+    cfg.write_text("task: ball\nseed: 1\nseed: 2\n")
+    code, err, _ = P.run(f"{P.tool('run_diagram')} --config {cfg} --check")
+    return ("run_diagram.py --config (seed: 1, then seed: 2)", code, last_line(err),
+            one_line_error(code, err) and "seed" in err and "duplicate" in err.lower(), "")
+
+
+def _config_not_file(kind):
+    def probe(P: Probes):
+        if kind == "folder":
+            target = P.scratch / "cfg_dir"
+            target.mkdir(exist_ok=True)
+        elif kind == "fifo":
+            target = P.scratch / "cfg_fifo"
+            if not target.exists():
+                os.mkfifo(target)
+        else:
+            target = Path(kind)
+        code, err, wall = P.run(f"{P.tool('run_diagram')} --config {target} --check", timeout=30)
+        line = last_line(err)
+        return (f"run_diagram.py --config {kind}", code, line,
+                one_line_error(code, err) and "not found" not in line and wall < 15, f"{wall:.1f} s")
+    probe.__name__ = f"probe_config_{kind}"
+    return probe
+
+
+def probe_out_under_file(P: Probes):
+    f = P.scratch / "F"
+    f.write_text("x\n")
+    code, err, _ = P.run(f"{P.tool('run_diagram')} {QUICK} --out {f}/sub")
+    line = last_line(err)
+    return ("run_diagram.py --quick ... --out F/sub (F a file)", code, line,
+            one_line_error(code, err) and "File exists" not in line and "not a folder" in line, "")
+
+
+def probe_sweep_grid_empty(P: Probes):
+    code, err, _ = P.run(f"{P.tool('sweep')} --task ball --grid 'sensing.tactile_noise_std=' --out {P.scratch}/sw3")
+    return ("sweep.py --grid 'sensing.tactile_noise_std='", code, last_line(err),
+            one_line_error(code, err) and "sensing.tactile_noise_std" in err, "")
+
+
+def probe_inspect_masses(P: Probes):
+    code, err, _ = P.run(f"{P.tool('inspect_maps')} --task ball --masses abc")
+    return ("inspect_maps.py --masses abc", code, last_line(err), one_line_error(code, err) and "--masses" in err, "")
+
 PROBES = {
     "out_dot": probe_out_dot, "out_user_folder": probe_out_user_folder, "out_home": probe_out_home,
     "out_repo": probe_out_repo, "out_above_git": probe_out_above_git,
@@ -314,6 +644,23 @@ PROBES = {
     "readonly_models": probe_readonly_models, "empty_model_json": probe_empty_model_json,
     "trajectory_names": _set_probe("test_trajectories=[big]"),
     "damaged_cell": probe_damaged_cell, "sigkill_orphans": probe_sigkill_orphans, "modes": probe_modes,
+    "replay_fps_huge": probe_replay_fps_huge, "replay_fps_inf": probe_replay_fps_inf,
+    "sweep_workers_huge": probe_sweep_workers_huge, "sweep_out_file_w1": probe_sweep_out_file_w1,
+    "trials_huge": probe_trials_huge, "masses_huge": probe_masses_huge, "push_after_end": probe_push_after_end,
+    "nan_data": probe_nan_data, "eval_json_list": _eval_probe("[]", "cached evaluation file holding []"),
+    "eval_json_nan": _eval_probe('{"nmse": [NaN, NaN, NaN]}', "cached evaluation file holding NaNs"),
+    "replay_tmp_symlink": probe_replay_tmp_symlink, "replay_out_dir": probe_replay_out_dir,
+    "replay_out_foreign": probe_replay_out_foreign, "out_symlink": probe_out_symlink,
+    "lwpr_save_mode": probe_lwpr_save_mode,
+    "sigint_early": _signal_early(signal.SIGINT, "Ctrl-C while the pool starts"),
+    "sigterm_early": _signal_early(signal.SIGTERM, "SIGTERM while the pool starts"),
+    "sighup": probe_sighup, "replay_mismatch": probe_replay_mismatch,
+    "claims_realistic_ideal": probe_claims_realistic_ideal, "claims_twice": probe_claims_twice,
+    "compare_disjoint": probe_compare_disjoint, "config_duplicate_key": probe_config_duplicate_key,
+    "config_folder": _config_not_file("folder"), "config_fifo": _config_not_file("fifo"),
+    "config_dev_zero": _config_not_file("/dev/zero"), "config_dev_null": _config_not_file("/dev/null"),
+    "out_under_file": probe_out_under_file, "sweep_grid_empty": probe_sweep_grid_empty,
+    "inspect_masses": probe_inspect_masses,
 }
 
 

@@ -15,6 +15,8 @@ Folders: ``$DRAKE_TACTILE_CACHE`` (default ``<repository>/.cache``), ``data/`` a
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import os
@@ -25,7 +27,8 @@ from typing import Callable
 
 from drake_tactile.artifacts import atomic_write_bytes
 
-__all__ = ["CACHE_ROOT", "DATA_DIR", "MODEL_DIR", "Entry", "EntryProblem", "entry_problem", "load_or_make"]
+__all__ = ["CACHE_ROOT", "DATA_DIR", "MODEL_DIR", "Entry", "EntryProblem", "entry_problem", "entry_lock",
+           "load_or_make"]
 
 _REPO = Path(__file__).resolve().parent.parent
 CACHE_ROOT = Path(os.environ.get("DRAKE_TACTILE_CACHE", _REPO / ".cache"))
@@ -125,6 +128,21 @@ def entry_problem(entry: Entry, parse: Callable[[bytes, dict], object]) -> tuple
         return None, None, _one_line(err)
 
 
+@contextlib.contextmanager
+def entry_lock(path: Path):
+    """Holds an exclusive lock on the cache entry at ``path`` (``flock`` on ``<path>.lock``
+    beside it) for the block: processes that share a cache (two runs, test workers, a
+    pool's workers) make an entry once, the others wait and then find it made."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path.with_name(path.name + ".lock"), os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock
+
+
 def load_or_make(entry: Entry, parse: Callable[[bytes, dict], object], make: Callable[[], tuple[object, bytes, dict]],
                  *, label: str, redo: str = "making it again", log=None,
                  sidecar_first: bool = False) -> tuple[object, dict, bool]:
@@ -139,7 +157,12 @@ def load_or_make(entry: Entry, parse: Callable[[bytes, dict], object], make: Cal
         obj, meta, problem = entry_problem(entry, parse)
         if problem is None:
             return obj, meta, True
-        log(f"  {label}: cached entry unusable: {problem}; {redo}")
-    obj, data, meta = make()
-    meta = entry.write(data, meta, sidecar_first=sidecar_first)
+    with entry_lock(entry.path):  # another process may be making it: wait, then look again
+        if entry.exists():
+            obj, meta, problem = entry_problem(entry, parse)
+            if problem is None:
+                return obj, meta, True
+            log(f"  {label}: cached entry unusable: {problem}; {redo}")
+        obj, data, meta = make()
+        meta = entry.write(data, meta, sidecar_first=sidecar_first)
     return obj, meta, False

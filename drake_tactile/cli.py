@@ -7,7 +7,7 @@ happened into an exit code (docs/tools.md "Exit codes"):
 * 0: done; 1: trials ran and some failed (the tool returns it; the failures are recorded);
 * 2: bad input or environment: one line ``error: ...`` naming the key, file or address
   (:class:`InputError`, an ``OSError`` with the file it concerns, argparse's usage errors);
-* 130: interrupted (Ctrl-C or SIGTERM): one line, no traceback; what was written is either
+* 130: interrupted (Ctrl-C, SIGTERM or SIGHUP): one line, no traceback; what was written is either
   complete or absent (results folders and cache files are written atomically);
 * 70 (``EX_SOFTWARE``): anything else is a bug: one line with the exception, and the path
   of a log file holding the whole traceback.
@@ -34,7 +34,7 @@ from drake_tactile.errors import InputError, one_line
 
 EXIT_OK, EXIT_FAILED_TRIALS, EXIT_INPUT, EXIT_BUG, EXIT_INTERRUPTED = 0, 1, 2, 70, 130
 
-__all__ = ["InputError", "checking", "run", "one_line", "die_with_parent", "worker_signals",
+__all__ = ["InputError", "checking", "run", "one_line", "die_with_parent", "worker_signals", "write_traceback_log",
            "add_config_arguments", "experiment_config", "apply_overrides", "QUICK",
            "EXIT_OK", "EXIT_FAILED_TRIALS", "EXIT_INPUT", "EXIT_BUG", "EXIT_INTERRUPTED"]
 
@@ -148,6 +148,13 @@ def _log_dir() -> Path:
     return Path(base) if base else Path(tempfile.gettempdir())
 
 
+def write_traceback_log(tool: str, argv=None) -> Path | None:
+    """Writes the exception being handled (its whole traceback) to a log file of ``tool``
+    (``$DRAKE_TACTILE_LOG_DIR``, else the temp folder); returns its path (None if no folder
+    could take it)."""
+    return _write_log(tool, argv)
+
+
 def _write_log(tool: str, argv) -> Path | None:
     text = (f"drake_tactile {tool}, {time.strftime('%Y-%m-%d %H:%M:%S')}, pid {os.getpid()}\n"
             f"argv: {list(argv) if argv is not None else sys.argv}\n\n{traceback.format_exc()}")
@@ -169,9 +176,10 @@ def _raise_interrupt(signum, frame):
 
 def run(main, argv=None, *, tool: str) -> int:
     """``main(argv)``'s exit code under the contract of this module (docstring)."""
-    previous = None
+    previous = {}
     if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, _raise_interrupt)  # SIGTERM stops like Ctrl-C
+        for sig in (signal.SIGTERM, signal.SIGHUP):  # stop like Ctrl-C (SIGHUP: the terminal closed)
+            previous[sig] = signal.signal(sig, _raise_interrupt)
     try:
         code = main(argv)
         return EXIT_OK if code is None else int(code)
@@ -195,8 +203,8 @@ def run(main, argv=None, *, tool: str) -> int:
         print(f"internal error (a bug): {type(err).__name__}: {one_line(err)}{where}", file=sys.stderr, flush=True)
         return EXIT_BUG
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 # ----------------------------------------------------------------------------- workers
@@ -230,4 +238,7 @@ def worker_signals() -> None:
     """In a worker process of a tool's pool: Ctrl-C goes to the tool, which stops its pool
     (the worker ignores SIGINT and prints nothing), and the worker dies with its parent."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # A pool's workers start with Ctrl-C, SIGTERM and SIGHUP blocked (drake_tactile.pool):
+    # SIGTERM again ends the worker (it is how it dies with its parent), SIGHUP too.
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM, signal.SIGHUP})
     die_with_parent()

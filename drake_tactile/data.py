@@ -26,8 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from drake_tactile.artifacts import git_commit
-from drake_tactile.cache import DATA_DIR
-from drake_tactile.datafile import FORMAT_VERSION, drake_version, save_trial, trial_file_problem
+from drake_tactile.cache import DATA_DIR, entry_lock
+from drake_tactile.datafile import (FORMAT_VERSION, InvalidDataFile, drake_version, load_trial, save_trial,
+                                  trial_file_problem)
 from drake_tactile.config import (
     DataConfig,
     ExcitationConfig,
@@ -203,6 +204,15 @@ def _collect_one(job) -> tuple[str, float, dict]:
     """Worker: record one (task, mass, trajectory) trial and write it. Returns (path, wall
     time, tracking errors)."""
     task, mass, trajectory, copy, configs, path = job
+    with entry_lock(Path(path)):  # another process sharing the cache may have recorded it meanwhile
+        try:
+            return path, 0.0, load_trial(path)[1]["tracking"]
+        except (InvalidDataFile, OSError, KeyError, TypeError):
+            pass
+        return _record_one(task, mass, trajectory, copy, configs, path)
+
+
+def _record_one(task, mass, trajectory, copy, configs, path) -> tuple[str, float, dict]:
     t0 = time.perf_counter()
     jt = trial_trajectory(task, trajectory, configs, copy)
     rig = build_collection_rig(task, jt, configs)

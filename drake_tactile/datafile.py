@@ -53,6 +53,11 @@ _NPZ_READ_ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, ValueErr
                     zlib.error, MemoryError, NotImplementedError)
 
 
+MAX_MAGNITUDE = 1e8
+"""The largest |value| of a recorded signal (angles, rates, accelerations, torques, readings,
+masses): the robot's own stay below ~1e4, so a value beyond this is a damaged file."""
+
+
 def check_trial_arrays(arrays: dict, source="arrays") -> int:
     """Checks the arrays of one trial against the file format (exactly :data:`ARRAYS`, float64,
     one row per sample with :data:`COLUMNS` columns, finite, ``mass`` >= 0, ``t`` strictly
@@ -76,6 +81,10 @@ def check_trial_arrays(arrays: dict, source="arrays") -> int:
         if not np.isfinite(a).all():
             row = int(np.argwhere(~np.isfinite(a))[0][0])
             raise InvalidDataFile(f"{source}: array {k!r}: non-finite value at sample {row}")
+        if k != "t" and a.size and np.max(np.abs(a)) > MAX_MAGNITUDE:
+            row = int(np.argwhere(np.abs(a) > MAX_MAGNITUDE)[0][0])
+            raise InvalidDataFile(f"{source}: array {k!r}: |value| {np.max(np.abs(a)):.3g} at sample {row}, beyond "
+                                  f"{MAX_MAGNITUDE:g} (no signal of this robot comes near)")
     if (arrays["mass"] < 0).any():
         raise InvalidDataFile(f"{source}: array 'mass': negative mass")
     if n > 1 and not (np.diff(arrays["t"]) > 0).all():

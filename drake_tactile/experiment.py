@@ -16,6 +16,7 @@ from drake_tactile.artifacts import versions
 from drake_tactile.results_folder import ResultsFolder
 from drake_tactile.claims_report import write_claims
 from drake_tactile.config import ExperimentConfig, config_hash, dump_config
+from drake_tactile.errors import one_line
 from drake_tactile.models import prepare_models
 from drake_tactile.page import write_index
 from drake_tactile.pool import Pool
@@ -130,14 +131,35 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: 
         results_folder.write_json("metrics.json", metrics)
         from drake_tactile.figures import plot_results
 
-        plot_results(out)
+        # The trials' metrics and traces are written: a reporting step that fails is named,
+        # its traceback logged, and the run is kept (metrics["reporting_failed"]).
+        failed = metrics["reporting_failed"] = []
+        _report("figures", lambda: plot_results(out), failed)
         metrics["timing_s"]["total"] = time.perf_counter() - t_start
         results_folder.write_json("metrics.json", metrics)
         if replay:
             from drake_tactile.replay import write_replays
 
-            written = write_replays(out, list(replay))
-            _log(f"{len(written)} replay(s) in {Path(out_dir) / 'replays'}")
-        write_claims(out)  # claims.json, claims.md: the paper's claims checked against these metrics
-        write_index(out)  # index.html: tables, figures, diagrams and replays on one page
+            def replays():
+                written = write_replays(out, list(replay))
+                _log(f"{len(written)} replay(s) in {Path(out_dir) / 'replays'}")
+            _report("replays", replays, failed)
+        _report("claims", lambda: write_claims(out), failed)  # claims.json, claims.md: the paper's claims
+        _report("results page", lambda: write_index(out), failed)  # index.html: tables, figures, diagrams, replays
+        if failed:
+            results_folder.write_json("metrics.json", metrics)
     return metrics
+
+
+def _report(step: str, fn, failed: list) -> None:
+    """Runs a reporting step; an exception is one line naming the step (and the log file of
+    its traceback), and the step's name is appended to ``failed``. Ctrl-C still stops."""
+    try:
+        fn()
+    except Exception as err:  # noqa: BLE001 - a reporting step must not discard finished trials
+        from drake_tactile.cli import write_traceback_log
+
+        log = write_traceback_log("run_diagram")
+        _log(f"{step}: failed ({type(err).__name__}: {one_line(err)}); the trials' metrics and traces are kept"
+             + (f"; traceback in {log}" if log else ""))
+        failed.append(step)

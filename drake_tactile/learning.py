@@ -30,9 +30,11 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_tactile.cache import MODEL_DIR, Entry, EntryProblem, entry_problem
+from drake_tactile.artifacts import atomic_write_text
+from drake_tactile.cache import MODEL_DIR, Entry, EntryProblem, entry_lock, entry_problem
 from drake_tactile.config import LwprParams, dump_config
 from drake_tactile.dataset import Dataset, split_alternate
+from drake_tactile.errors import DataError
 from drake_tactile.linear_in_mass import LinearInMassModel
 from drake_tactile.lwpr import LWPR
 from drake_tactile.lwpr._fileformat import FORMAT as LWPR_FORMAT
@@ -171,6 +173,11 @@ def fit_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, prog
     (their nMSE becomes ``nmse_plain``). ``fit(model, X, Y, on_epoch)``: how an uncached
     model is fitted (default ``model.fit``)."""
     path = Path(model_dir) / f"{kind}_{key}.lwpr.npz"
+    with entry_lock(path):  # a process sharing the cache may be training it: wait, then load it
+        return _fit_map(kind, X_train, Y_train, X_test, Y_test, params, key, path, progress, plain, fit)
+
+
+def _fit_map(kind, X_train, Y_train, X_test, Y_test, params, key, path, progress, plain, fit) -> TrainedMap:
     entry = Entry(path)
     t0 = time.perf_counter()
     model = meta = problem = None
@@ -205,6 +212,10 @@ def fit_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, prog
                 fit(model, X_train, Y_train, lambda k: bar.update(1))
         train_seconds = time.perf_counter() - t0
         err, err_plain = _held_out_nmse(Y_test, model.predict(X_test), plain)
+        if not np.all(np.isfinite(err)):
+            raise DataError(f"{kind}: the freshly trained map's held-out nMSE is not finite ({err}); its training "
+                            f"data (inputs up to {np.max(np.abs(X_train)):.3g}, targets up to "
+                            f"{np.max(np.abs(Y_train)):.3g}) hold values the fit overflows on; it is not saved")
         entry.write(model.to_bytes(), _model_sidecar(model, kind, params, train_seconds,
                                                      {"sha256": digest, "nmse": err, "nmse_plain": err_plain}))
     rfs = [int(n) for n in np.atleast_1d(model.n_receptive_fields_)]
@@ -212,6 +223,20 @@ def fit_map(kind, X_train, Y_train, X_test, Y_test, params, key, model_dir, prog
         how = "loaded" if cached else f"trained in {train_seconds:.1f} s"
         print(f"  {kind}: {how}; held-out nMSE {np.round(err, 6).tolist()}, RFs {rfs}", file=sys.stderr, flush=True)
     return TrainedMap(model, err, rfs, train_seconds, cached, nmse_plain=err_plain, path=path)
+
+
+def _read_evaluation(path: Path) -> tuple[list[float] | None, str | None]:
+    """(nMSE per output, None) of a cached evaluation file, or (None, why it is unusable):
+    a JSON object whose ``nmse`` is a non-empty list of finite numbers."""
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        return None, f"unreadable ({type(err).__name__})"
+    values = doc.get("nmse") if isinstance(doc, dict) else None
+    if not isinstance(values, list) or not values or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in values):
+        return None, "not an object with a list of finite nMSE values"
+    return [float(v) for v in values], None
 
 
 def evaluate_map(tm: TrainedMap, data_paths, load_xy, progress: bool = True, label: str = "") -> list[float]:
@@ -224,18 +249,20 @@ def evaluate_map(tm: TrainedMap, data_paths, load_xy, progress: bool = True, lab
     cache = None
     if tm.path is not None:
         cache = Path(tm.path).with_name(Path(tm.path).name.replace(".lwpr.npz", "") + f".eval_{h.hexdigest()[:16]}.json")
-        if cache.is_file():
-            try:
-                return [float(v) for v in json.loads(cache.read_text())["nmse"]]
-            except (ValueError, KeyError, OSError):
-                pass
+        if cache.exists():
+            recorded, problem = _read_evaluation(cache)
+            if problem is None:
+                return recorded
+            print(f"  {label or 'map'}: cached evaluation unusable: {cache}: {problem}; evaluating again",
+                  file=sys.stderr, flush=True)
     X, Y = load_xy()
     y_hat = np.asarray(tm.model.predict(X)).reshape(Y.shape)
     err = nmse(Y, y_hat).tolist()
+    if not np.all(np.isfinite(err)):
+        raise DataError(f"the {label or 'map'} map's nMSE on its data is not finite ({err}): the recordings "
+                        f"{', '.join(Path(p).name for p in data_paths)} hold values its predictions overflow on")
     if cache is not None:
-        tmp = cache.with_name(cache.name + ".tmp")
-        tmp.write_text(json.dumps({"nmse": err, "data": [Path(p).name for p in data_paths]}))
-        tmp.replace(cache)
+        atomic_write_text(cache, json.dumps({"nmse": err, "data": [Path(p).name for p in data_paths]}))
     if progress:
         print(f"  {label or 'map'}: whole-trajectory nMSE {np.round(err, 6).tolist()}", file=sys.stderr, flush=True)
     return err

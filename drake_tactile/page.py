@@ -18,9 +18,11 @@ from __future__ import annotations
 
 import html
 import json
-import os
+import math
 import re
 from pathlib import Path
+
+from drake_tactile.artifacts import atomic_write_text
 
 
 def _e(x) -> str:
@@ -40,7 +42,20 @@ def _natural(path: Path):
 
 
 def _fmt(x, scale: float = 1.0, spec: str = ".3g") -> str:
-    return "&ndash;" if x is None else format(x * scale, spec)
+    """``x * scale`` formatted; "n/a" for a missing or non-finite number (a run whose
+    figure could not be computed still gets its page)."""
+    if x is None:
+        return "&ndash;"
+    if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+        return "n/a"
+    return format(x * scale, spec)
+
+
+def _fmt_list(values, spec: str = ".2e") -> str:
+    """A list of numbers, each :func:`_fmt` (a missing list: "n/a")."""
+    if not isinstance(values, (list, tuple)):
+        return "n/a"
+    return ", ".join(_fmt(v, 1.0, spec) for v in values)
 
 
 def _stat(cell, scale: float = 1.0, spec: str = ".3g") -> str:
@@ -82,9 +97,9 @@ def regression_rows(metrics: dict) -> str:
     rows = []
     for name, r in reg.items():
         own = r.get("nmse_own_trajectories")
-        rows.append(f"<tr><td>{_e(name)}</td><td>{_e(', '.join(format(v, '.2e') for v in r['nmse']))}</td>"
-                    f"<td>{_e(', '.join(format(v, '.2e') for v in own)) if own else '&ndash;'}</td>"
-                    f"<td>{_e(', '.join(str(v) for v in r['receptive_fields']))}</td>"
+        rows.append(f"<tr><td>{_e(name)}</td><td>{_fmt_list(r.get('nmse'))}</td>"
+                    f"<td>{_fmt_list(own) if own else '&ndash;'}</td>"
+                    f"<td>{_e(', '.join(str(v) for v in r.get('receptive_fields') or []))}</td>"
                     f"<td>{_fmt(r.get('train_seconds'), 1.0, '.1f')}</td></tr>")
     return ("<h2>Learned maps</h2><table id=regression><tr><th>map</th><th>held-out nMSE per output</th>"
             "<th>on the task's own trajectories</th><th>receptive fields</th><th>training [s]</th></tr>"
@@ -226,8 +241,4 @@ def write_index(results_dir) -> Path:
     page = ("<!DOCTYPE html>\n<html><head><meta charset=utf-8>"
             f"<title>drake_tactile: {_e(task)}</title><style>{_STYLE}</style></head><body>\n"
             + "\n".join(p for p in parts if p) + "\n</body></html>\n")
-    out = root / "index.html"
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(page)
-    os.replace(tmp, out)
-    return out
+    return atomic_write_text(root / "index.html", page)

@@ -19,11 +19,15 @@ future.
 from __future__ import annotations
 
 import logging
+import signal
 import socket
 
 from drake_tactile.errors import InputError
 
-__all__ = ["Pool", "check_scheduler"]
+__all__ = ["Pool", "check_scheduler", "DEFERRED_SIGNALS"]
+
+DEFERRED_SIGNALS = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+"""Held back while a local pool starts and while it closes (:class:`Pool`)."""
 
 
 def check_scheduler(address: str, timeout_s: float = 5.0) -> None:
@@ -48,15 +52,37 @@ def check_scheduler(address: str, timeout_s: float = 5.0) -> None:
                          f"({err.strerror or type(err).__name__}); start one with `dask scheduler`") from None
 
 
+class _ClosingHeartbeat(logging.Filter):
+    """Drops a worker's "Failed to communicate with scheduler during heartbeat" record while
+    the worker is closing: the scheduler of a pool that is shutting down may go first, and
+    Dask logs the lost heartbeat as an error with tracebacks although nothing failed."""
+
+    def __init__(self, worker):
+        super().__init__()
+        self.worker = worker
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if "Failed to communicate with scheduler during heartbeat" not in record.getMessage():
+            return True
+        status = str(getattr(self.worker, "status", ""))
+        return not any(word in status for word in ("closing", "closed", "failed"))
+
+
 def _worker_setup(dask_worker=None) -> None:
     """Runs in every local worker process when it starts (a Dask worker plugin)."""
     from drake_tactile.cli import worker_signals
 
+    if dask_worker is not None:
+        logging.getLogger("distributed.worker").addFilter(_ClosingHeartbeat(dask_worker))
+
     try:
         worker_signals()
-    except ValueError:  # not the process's main thread: signals cannot be set there
+    except ValueError:  # not the process's main thread: handlers cannot be set there
+        import signal
+
         from drake_tactile.cli import die_with_parent
 
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM, signal.SIGHUP})
         die_with_parent()
 
 
@@ -70,6 +96,8 @@ class Pool:
             raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
         self.workers, self.scheduler, self.always_dask = workers, scheduler, always_dask
         self.client = None
+        self.security = None
+        """The local cluster's TLS credentials (None: no local cluster)."""
         self._cluster = None
 
     def __enter__(self) -> "Pool":
@@ -78,12 +106,14 @@ class Pool:
             from dask.distributed import Client
 
             try:
+                # security=None: Dask's own configuration (distributed.comm.tls.*), docs/tools.md
                 self.client = Client(self.scheduler, timeout="10s")
             except (OSError, TimeoutError) as err:
                 raise InputError(f"--scheduler {self.scheduler}: no Dask scheduler answered ({err})") from None
         elif self.workers > 1 or self.always_dask:
             from dask.distributed import Client, LocalCluster
             from distributed.diagnostics.plugin import WorkerPlugin
+            from distributed.security import Security
 
             class ToolWorker(WorkerPlugin):
                 name = "drake_tactile-worker"
@@ -91,15 +121,35 @@ class Pool:
                 def setup(self, worker):
                     _worker_setup(worker)
 
+            # Ctrl-C, SIGTERM and SIGHUP wait while the pool starts: the threads Dask starts
+            # now (and the worker processes they spawn, which inherit the mask) never see
+            # them, so no worker is interrupted while it imports; a signal that came
+            # meanwhile is delivered to this thread when the pool is up, and closes it.
+            # (multiprocessing's resource tracker, when it is launched by a spawn, unblocks
+            # SIGINT and SIGTERM in the spawning thread: it is launched here, first.)
+            from multiprocessing import resource_tracker
+
+            resource_tracker.ensure_running()
+            deferred = signal.pthread_sigmask(signal.SIG_BLOCK, DEFERRED_SIGNALS)
             try:
-                # No dashboard; the scheduler's HTTP endpoint on a free local port.
+                # TLS with mutual authentication under credentials made for this pool alone
+                # (kept in memory, handed to the workers at their start): a process that
+                # does not hold them cannot connect. No dashboard; the scheduler's HTTP
+                # endpoint on a free local port.
+                self.security = Security.temporary()
                 self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                             dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                                             protocol="tls://", security=self.security, dashboard_address=None,
+                                             scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                              silence_logs=logging.ERROR)
-                self.client = Client(self._cluster)
+                self.client = Client(self._cluster, security=self.security)
                 self.client.register_plugin(ToolWorker())
+                signal.pthread_sigmask(signal.SIG_SETMASK, deferred)  # a pending Ctrl-C is raised here
             except BaseException:
-                self.close()
+                signal.pthread_sigmask(signal.SIG_BLOCK, DEFERRED_SIGNALS)
+                try:
+                    self.close()
+                finally:
+                    signal.pthread_sigmask(signal.SIG_SETMASK, deferred)
                 raise
         return self
 
@@ -107,12 +157,15 @@ class Pool:
         self.close()
 
     def close(self) -> None:
-        """Closes the client and stops the local cluster's workers (idempotent)."""
+        """Stops the local cluster (its workers first, then its scheduler), then the client
+        (idempotent). In the other order the client's goodbye can reach the scheduler while
+        a worker still beats its heart to it, and that worker logs the scheduler's going as
+        an error with two tracebacks (measured: benchmarks/good_run_stderr.py)."""
         client, cluster, self.client, self._cluster = self.client, self._cluster, None, None
-        if client is not None:
-            client.close()
         if cluster is not None:
             cluster.close()
+        if client is not None:
+            client.close()
 
     @property
     def parallel(self) -> bool:

@@ -30,7 +30,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
-import os
+import math
 import re
 from pathlib import Path
 
@@ -51,6 +51,7 @@ from pydrake.geometry import (
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 
+from drake_tactile.artifacts import atomic_write_text
 from drake_tactile.config import ExperimentConfig, SceneConfig, load_config
 from drake_tactile.scene import build_scene
 
@@ -205,6 +206,48 @@ def _add_arrow(meshcat: Meshcat, path: str) -> None:
     meshcat.SetTransform(f"{path}/out", RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.0, 0.0, 1.0]))
 
 
+MAX_FPS = 1000.0
+"""The most frames per second of simulated time: one a logged sample at the 1 ms step."""
+MAX_FORCE_SCALE = 10.0
+"""The longest arrow per newton [m/N] (the default 0.4 draws a 2 N finger preload 0.8 m long)."""
+REPLAY_MARKER = '<meta name="generator" content="drake_tactile replay">'
+"""Written into every replay's head: what :func:`is_replay` looks for before overwriting."""
+
+
+def check_replay_options(fps: float, force_scale: float) -> None:
+    """``ValueError`` naming the option unless 0 < ``fps`` <= :data:`MAX_FPS` and
+    0 <= ``force_scale`` <= :data:`MAX_FORCE_SCALE` (finite)."""
+    if not (math.isfinite(fps) and 0 < fps <= MAX_FPS):
+        raise ValueError(f"--fps must be in (0, {MAX_FPS:g}] (one frame a logged sample at most), got {fps!r}")
+    if not (math.isfinite(force_scale) and 0 <= force_scale <= MAX_FORCE_SCALE):
+        raise ValueError(f"--force-scale must be in [0, {MAX_FORCE_SCALE:g}] m/N, got {force_scale!r}")
+
+
+def check_trace_scene(data: dict, scene_config: SceneConfig) -> None:
+    """``ValueError`` unless the trace's plant positions ``q`` fit the scene of
+    ``scene_config`` (a trace of another task's run, or a config of another run)."""
+    from pydrake.systems.framework import DiagramBuilder as _Builder
+
+    n = build_scene(_Builder(), scene_config).plant.num_positions()
+    q = np.asarray(data["q"])
+    if q.ndim != 2 or q.shape[1] != n:
+        raise ValueError(f"trace 'q' has shape {q.shape}, but the {scene_config.task} scene has {n} positions: "
+                         "the trace and the config are of different scenes")
+
+
+def is_replay(path) -> bool:
+    """Whether the file at ``path`` is a replay this module wrote (:data:`REPLAY_MARKER`, or
+    the overlay of replays written before it; files above 64 MB are not)."""
+    path = Path(path)
+    try:
+        if path.stat().st_size > 64 << 20:
+            return False
+        text = path.read_bytes()
+    except OSError:
+        return False
+    return REPLAY_MARKER.encode() in text or b'id="replay-overlay"' in text
+
+
 def write_replay(trace, config=None, out_html=None, *, fps: float = 50.0, force_scale: float = 0.4,
                  title: str | None = None, camera=None) -> Path:
     """Writes a self-contained HTML animation of a saved trial and returns its path.
@@ -227,11 +270,11 @@ def write_replay(trace, config=None, out_html=None, *, fps: float = 50.0, force_
         config = run_config_path(trace)
     if title is None:
         title = Path(trace).stem if not isinstance(trace, dict) else "trial"
-    if force_scale < 0:
-        raise ValueError(f"force_scale must be >= 0, got {force_scale}")
+    check_replay_options(fps, force_scale)
     data = load_trace(trace)
     check_trace(data)
     scene_config = scene_config_of(config)
+    check_trace_scene(data, scene_config)
     times, idx = frame_indices(data["t"], fps)
 
     meshcat = _meshcat()
@@ -305,11 +348,7 @@ def write_replay(trace, config=None, out_html=None, *, fps: float = 50.0, force_
         "force_scale": force_scale if arrows else None,
     }
     html = _inject_overlay(html, readout)
-    out = Path(out_html)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(html)
-    os.replace(tmp, out)
+    out = atomic_write_text(Path(out_html), html)
     meshcat.Delete()
     meshcat.DeleteRecording()
     return out
@@ -375,7 +414,9 @@ def _inject_overlay(html: str, readout: dict) -> str:
     pos = html.rfind("</body>")
     if pos < 0:
         raise RuntimeError("Meshcat's StaticHtml has no </body>: cannot add the overlay")
-    return html[:pos] + block + html[pos:]
+    html = html[:pos] + block + html[pos:]
+    head = html.find("<head>")
+    return html if head < 0 else html[:head + 6] + REPLAY_MARKER + html[head + 6:]
 
 
 # ----------------------------------------------------------------------------- a results folder

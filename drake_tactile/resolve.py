@@ -13,6 +13,7 @@ downstream works a default out again. ``defaults_applied`` lists what was filled
 import contextlib
 import copy
 import dataclasses
+import os
 
 from drake_tactile.config import (INPUT_FILTER_HZ, OBSERVATION_FILTER_HZ, ConfigError, ExperimentConfig, SceneConfig, changed_fields,
                                   check_config)
@@ -24,7 +25,7 @@ from drake_tactile.tasks import task_spec
 from drake_tactile.trajectories import joint_trajectory, trajectory_names, training_trajectories, validation_trajectories
 from drake_tactile.trials import mass_schedule
 
-__all__ = ["resolve", "defaults_applied", "trial_trajectories", "collection_configs"]
+__all__ = ["resolve", "defaults_applied", "trial_trajectories", "collection_configs", "max_workers"]
 
 
 def resolve(config: ExperimentConfig) -> ExperimentConfig:
@@ -85,6 +86,13 @@ def resolve(config: ExperimentConfig) -> ExperimentConfig:
         mb.prefilter_hz = 0.5 * params.acceleration_cutoff_hz
     if c.control.observation_filter_hz == -1:
         c.control.observation_filter_hz = OBSERVATION_FILTER_HZ[c.sensing.model]
+    d = c.disturbance
+    if d.duration_s == 0 and any(f != 0.0 for f in d.force_N):
+        raise ConfigError(f"disturbance.duration_s: 0 with force_N {list(d.force_N)}: no push would act; give its "
+                          "duration (and start_s)")
+    if c.data.workers > max_workers():
+        raise ConfigError(f"data.workers: {c.data.workers} worker processes on a machine of {os.cpu_count()} cores; "
+                          f"at most {max_workers()} (4 a core)")
     # The schedule and the trajectories (reach, IK) are checked here, before data or training.
     keys = ("test_trajectories", "training_trajectories") + (("validation_trajectories",) if c.split == "validation"
                                                               else ())
@@ -96,7 +104,19 @@ def resolve(config: ExperimentConfig) -> ExperimentConfig:
                 mass_schedule(c, jt.n_steps)
             with _as_config_error("control.estimator_period_steps"):
                 check_grid(c.control.estimator_period_steps, c.scene.time_step, jt.n_steps + 10)
+            if key != "training_trajectories" and c.disturbance.active():
+                n = jt.n_steps if c.test_steps <= 0 else min(jt.n_steps, c.test_steps)
+                end = n * c.scene.time_step
+                if c.disturbance.start_s >= end:
+                    raise ConfigError(f"disturbance.start_s: the push starts at {c.disturbance.start_s:g} s, after the "
+                                      f"trials on {name:g} end ({end:g} s); start it within the trial")
     return c
+
+
+def max_workers() -> int:
+    """The most worker processes a run or a sweep may start: 4 a core (more only queue for
+    the cores and cost memory: each holds a plant and its maps)."""
+    return 4 * (os.cpu_count() or 1)
 
 
 @contextlib.contextmanager

@@ -33,7 +33,8 @@ from pathlib import Path
 from drake_tactile.artifacts import _UMASK, _fsync_dir, file_sha256, strict_json_dumps
 from drake_tactile.errors import InputError
 
-__all__ = ["MANIFEST", "ResultsFolder", "UnsafeTarget", "check_results_target", "verify_manifest"]
+__all__ = ["MANIFEST", "ResultsFolder", "UnsafeTarget", "check_output_file", "check_output_folder", "check_results_target",
+           "verify_manifest"]
 
 MANIFEST = "manifest.json"
 """Name of the manifest inside a results folder."""
@@ -136,7 +137,12 @@ def check_results_target(target) -> Path:
     path = Path(target).expanduser().absolute()
     if path.name in ("", ".", ".."):
         path = path.resolve()
+    _check_ancestors(path, f"--out {target}", UnsafeTarget)
     real = path.resolve()
+    if path.is_symlink():  # a link to a folder elsewhere: the run goes where it points, the link stays
+        if not real.is_dir():
+            raise UnsafeTarget(f"--out {target}: a symbolic link to {real}, which is not a folder")
+        path = real
     protected = {"the repository": REPO_ROOT, "the home folder": Path.home().resolve(),
                  "the current directory": Path.cwd().resolve()}
     for what, p in protected.items():
@@ -159,6 +165,54 @@ def check_results_target(target) -> Path:
         raise UnsafeTarget(f"--out {target}: refusing to replace {path}: it is not empty and holds no "
                            f"{MANIFEST} of a previous run (only a results folder of this tool or an empty "
                            "folder is replaced)")
+    return path
+
+
+def _check_ancestors(path: Path, what: str, error=InputError) -> None:
+    """``error`` unless the nearest existing ancestor of ``path`` is a folder (``--out F/sub``
+    where F is a file)."""
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise error(f"{what}: {parent} is a file, not a folder")
+            return
+
+
+def check_output_file(target, option: str = "--out", *, owned=None) -> Path:
+    """``target`` as an absolute path if a tool may write its output file there, else an
+    :class:`~drake_tactile.errors.InputError` naming ``option`` and why (checked before any
+    work): not a folder, below folders (not files), in a folder this process may write, and,
+    where a file is there already, one that ``owned(path)`` recognises as this tool's output
+    (None: any existing file is replaced)."""
+    path = Path(target).expanduser().absolute()
+    if path.name in ("", ".", ".."):
+        raise InputError(f"{option} {target}: names a folder, not a file")
+    _check_ancestors(path, f"{option} {target}")
+    if path.is_dir():
+        raise InputError(f"{option} {target}: is a folder; name a file (e.g. {path / 'out'}{path.suffix})")
+    parent = next((p for p in path.parents if p.exists()), None)
+    if parent is not None and not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"{option} {target}: cannot write in {parent} (permission denied)")
+    if path.exists() or path.is_symlink():
+        if not path.is_file():
+            raise InputError(f"{option} {target}: exists and is not a regular file")
+        if owned is not None and not owned(path):
+            raise InputError(f"{option} {target}: refusing to overwrite {path}: it is not an output of this tool "
+                             "(name a new file, or remove it)")
+    return path
+
+
+def check_output_folder(target, option: str = "--out") -> Path:
+    """``target`` as an absolute path if a tool may create or add to the folder there, else
+    an :class:`~drake_tactile.errors.InputError` naming ``option`` and why (checked before
+    any work): a folder or nothing yet, below folders (not files), writable."""
+    path = Path(target).expanduser().absolute()
+    _check_ancestors(path, f"{option} {target}")
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{option} {target}: exists and is not a folder")
+    existing = path if path.exists() else next((p for p in path.parents if p.exists()), None)
+    if existing is not None and not os.access(existing, os.W_OK | os.X_OK):
+        raise InputError(f"{option} {target}: cannot write in {existing} (permission denied)")
     return path
 
 

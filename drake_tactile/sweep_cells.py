@@ -65,7 +65,10 @@ def parse_grid(specs) -> dict[str, list[str]]:
         if key in FORBIDDEN_GRID_KEYS:
             raise ValueError(f"grid: {key!r} cannot be a grid key (seeds are the sweep's --seeds; "
                              "data.workers is 1 inside a Dask worker)")
-        grid[key] = split_values(text)
+        try:
+            grid[key] = split_values(text)
+        except ValueError as err:
+            raise ValueError(f"grid: {key}: {err}") from None
     return grid
 
 

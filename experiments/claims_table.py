@@ -112,15 +112,39 @@ def figures_table(name: str, metrics: dict) -> list[str]:
     return out
 
 
-def _protocol(metrics: dict, results_dir) -> str:
-    """The run's protocol from its config.yaml (``project`` if the run predates the field)."""
+def _run_config(results_dir) -> dict:
+    """The run's config.yaml as plain YAML ({} if it has none)."""
     import yaml
 
     path = Path(results_dir) / "config.yaml"
     try:
-        return (yaml.safe_load(path.read_text()) or {}).get("protocol", "project")
+        return yaml.safe_load(path.read_text()) or {}
     except (OSError, ValueError):
-        return "project"
+        return {}
+
+
+def _protocol(metrics: dict, results_dir) -> str:
+    """The run's protocol from its config.yaml (``project`` if the run predates the field)."""
+    return _run_config(results_dir).get("protocol", "project")
+
+
+def _sensing(results_dir) -> str:
+    """The run's sensing model from its config.yaml (``ideal`` if it names none)."""
+    return (_run_config(results_dir).get("sensing") or {}).get("model", "ideal")
+
+
+def check_columns(groups) -> None:
+    """``ValueError`` naming the option where a folder is given twice within one option, or a
+    run's sensing model is not its column's: ``groups`` is ``[(option, folders, sensing)]``."""
+    for option, folders, sensing in groups:
+        seen = set()
+        for d in folders:
+            real = Path(d).resolve()
+            if real in seen:
+                raise ValueError(f"{option} {d}: given twice")
+            seen.add(real)
+            if sensing is not None and (Path(d) / "config.yaml").is_file() and _sensing(d) != sensing:
+                raise ValueError(f"{option} {d}: a run with sensing.model {_sensing(d)}, not {sensing}")
 
 
 def results_block(ideal: list[str], realistic: list[str], push: list[str] = (), push_realistic: list[str] = (),
@@ -223,6 +247,10 @@ def _main(argv) -> int:
     with checking():
         if args.tables_page and not args.write_readme:
             raise InputError("--tables-page needs --write-readme")
+        check_columns([("results", args.results, "ideal"), ("--realistic", args.realistic, "realistic"),
+                       ("--paper", args.paper, "ideal"), ("--paper-realistic", args.paper_realistic, "realistic"),
+                       ("--replicates", args.replicates, None), ("--push", args.push, None),
+                       ("--push-realistic", args.push_realistic, None)])
         out = results_block(args.results, args.realistic, args.push, args.push_realistic, args.paper,
                             args.paper_realistic, args.replicates, split_tables=bool(args.tables_page))
         block, tables = out if args.tables_page else (out, "")

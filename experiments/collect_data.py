@@ -22,6 +22,8 @@ from drake_tactile.allocator import preload_fast_allocator  # noqa: E402
 if __name__ == "__main__":
     preload_fast_allocator()  # re-executes on a faster malloc if one is installed, before the heavy imports
 
+from drake_tactile.config import MAX_OBJECT_MASS
+from drake_tactile.results_folder import check_output_folder
 from drake_tactile.cli import add_config_arguments, checking, experiment_config, run  # noqa: E402
 from drake_tactile.cache import DATA_DIR  # noqa: E402
 from drake_tactile.data import collect  # noqa: E402
@@ -64,8 +66,10 @@ def _main(argv) -> int:
             config.data.workers = args.workers
         config = resolve(config)
         masses = parse_masses(args.masses)
-        if not masses or not all(math.isfinite(m) and m >= 0 for m in masses):
-            raise ValueError(f"--masses: expected finite masses >= 0, got {args.masses!r}")
+        if not masses or not all(math.isfinite(m) and 0 <= m <= MAX_OBJECT_MASS for m in masses):
+            raise ValueError(f"--masses: expected masses in [0, {MAX_OBJECT_MASS:g}] (the heaviest object the grip "
+                             f"holds at rest), got {args.masses!r}")
+        check_output_folder(args.out, "--out")
         configs = collection_configs(config)
         trajectories = [parse_trajectory(config.task, t, config.trajectory) for t in args.trajectories.split(",")] \
             if args.trajectories else config.training_trajectories

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_tactile.cli import run
+from drake_tactile.cli import InputError, run
 from drake_tactile.metrics import TAIL, mass_metrics, mass_var_floor, tracking_metrics
 
 def labelled_masses(run: Path, task: str) -> tuple[float, float]:
@@ -59,6 +59,11 @@ def _cell(rows, key, scale="{:.3g}"):
     return (lo, hi, mean), f"{scale.format(mean)} [{scale.format(lo)}, {scale.format(hi)}]"
 
 
+def _names(fig: dict) -> str:
+    tasks = sorted({f"{s} {tr:g}" for s, tr in fig})
+    return ", ".join(tasks[:4]) + (" ..." if len(tasks) > 4 else "") if tasks else "none"
+
+
 def main(argv=None) -> int:
     return run(_main, argv, tool="compare_runs")
 
@@ -70,9 +75,15 @@ def _main(argv) -> int:
     p.add_argument("--labels", default="A,B")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
-    la, lb = args.labels.split(",")
+    labels = args.labels.split(",")
+    if len(labels) != 2 or not all(s.strip() for s in labels):
+        raise InputError(f"--labels {args.labels!r}: expected two names, e.g. new,old")
+    la, lb = (s.strip() for s in labels)
     fa, fb = figures(Path(args.a)), figures(Path(args.b))
     keys = [k for k in fa if k in fb]
+    if not keys:
+        raise InputError(f"{args.a} and {args.b} have no (strategy, trajectory) with finished trials in common "
+                         f"({_names(fa)} against {_names(fb)}); compare two runs of one task")
     report = []
     print(f"{'strategy':>13} {'traj':>5} {'figure':>10}  {la:>28}  {lb:>28}")
     for k in keys:

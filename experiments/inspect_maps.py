@@ -11,11 +11,13 @@ missing, like run_diagram.py). The last line is one JSON object.
 """
 
 import argparse
+import math
 import json
 import sys
 
 import numpy as np
 
+from drake_tactile.config import MAX_OBJECT_MASS
 from drake_tactile.cli import add_config_arguments, checking, experiment_config, run
 from drake_tactile.dataset import load_dataset
 from drake_tactile.models import prepare_models
@@ -39,7 +41,12 @@ def _main(argv) -> int:
         cfg = experiment_config(args)
         cfg.strategies = ["dynamics"] + ([] if args.no_direct else ["direct"])
         cfg = resolve(cfg)
-        masses = [float(m) for m in args.masses.split(",")]
+        try:
+            masses = [float(m) for m in args.masses.split(",")]
+        except ValueError:
+            raise ValueError(f"--masses {args.masses!r}: expected comma-separated numbers") from None
+        if not all(math.isfinite(m) and 0 <= m <= MAX_OBJECT_MASS for m in masses):
+            raise ValueError(f"--masses {args.masses!r}: expected masses in [0, {MAX_OBJECT_MASS:g}]")
     models, _ = prepare_models(cfg)
     out = {"task": cfg.task, "inertia_ratio": {}, "sensor_gain_ratio": {}}
     m1, m2 = cfg.learning.m1, cfg.learning.m2

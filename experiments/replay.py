@@ -21,7 +21,9 @@ import time
 from pathlib import Path
 
 from drake_tactile.cli import checking, run
-from drake_tactile.replay import check_trace, load_trace, run_config_path, scene_config_of, write_replay
+from drake_tactile.replay import (check_replay_options, check_trace, check_trace_scene, is_replay, load_trace,
+                                  run_config_path, scene_config_of, write_replay)
+from drake_tactile.results_folder import check_output_file
 
 
 def main(argv=None) -> int:
@@ -39,13 +41,13 @@ def _main(argv) -> int:
     args = p.parse_args(argv)
     trace = Path(args.trace)
     with checking():
+        check_replay_options(args.fps, args.force_scale)
+        out = Path(args.out) if args.out else trace.resolve().parent.parent / "replays" / f"{trace.stem}.html"
+        check_output_file(out, "--out", owned=is_replay)
         arrays = load_trace(trace)
         check_trace(arrays)
         config = Path(args.config) if args.config else run_config_path(trace)
-        out = Path(args.out) if args.out else trace.resolve().parent.parent / "replays" / f"{trace.stem}.html"
-        scene_config_of(config)
-        if not (args.fps > 0 and args.force_scale >= 0):
-            raise ValueError(f"--fps must be > 0 and --force-scale >= 0, got {args.fps}, {args.force_scale}")
+        check_trace_scene(arrays, scene_config_of(config))
     t0 = time.perf_counter()
     path = write_replay(arrays, config, out, fps=args.fps, force_scale=args.force_scale, title=trace.stem)
     print(f"{path} ({path.stat().st_size / 1e6:.2f} MB, {time.perf_counter() - t0:.2f} s)")

@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 
 from drake_tactile.results_folder import check_results_target
-from drake_tactile.cli import add_config_arguments, checking, experiment_config, run
+from drake_tactile.cli import EXIT_BUG, add_config_arguments, checking, experiment_config, run
 from drake_tactile.config import dump_config
 from drake_tactile.experiment import run_experiment
 from drake_tactile.pool import check_scheduler
@@ -86,6 +86,10 @@ def _main(argv) -> int:
                              replay=replay, scheduler=args.scheduler)
     print(summary_table(metrics))
     print(f"results in {out} ({time.perf_counter() - t0:.1f} s)")
+    if metrics.get("reporting_failed"):
+        print(f"internal error (a bug): {', '.join(metrics['reporting_failed'])} failed; the trials' metrics and "
+              f"traces are in {out}", file=sys.stderr)
+        return EXIT_BUG
     failed = [r for r in metrics["trials"] if r.get("status") == "failed"]
     if failed:
         print(f"{len(failed)} of {len(metrics['trials'])} trials failed (see metrics.json 'reason')", file=sys.stderr)

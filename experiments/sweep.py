@@ -42,6 +42,8 @@ import time
 from drake_tactile.cli import InputError, add_config_arguments, checking, experiment_config, run
 from drake_tactile.config import ExperimentConfig
 from drake_tactile.pool import Pool, check_scheduler
+from drake_tactile.resolve import max_workers
+from drake_tactile.results_folder import check_output_folder
 from drake_tactile.sweep import UNITS, run_sweep, unfinished
 from drake_tactile.sweep_cells import make_cells, parse_grid
 
@@ -71,8 +73,10 @@ def _main(argv) -> int:
         config = experiment_config(args, base=ExperimentConfig(trials=1))
         if args.scheduler and args.workers is not None:
             raise InputError("--workers applies to the LocalCluster only, not to --scheduler")
-        if args.workers is not None and args.workers < 1:
-            raise InputError(f"--workers must be >= 1, got {args.workers}")
+        if args.workers is not None and not 1 <= args.workers <= max_workers():
+            raise InputError(f"--workers must be in [1, {max_workers()}] (4 a core on this machine of "
+                             f"{os.cpu_count()} cores), got {args.workers}")
+        check_output_folder(args.out, "--out")
         if args.seeds < 1:
             raise InputError(f"--seeds must be >= 1, got {args.seeds}")
         grid = parse_grid(args.grid)

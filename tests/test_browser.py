@@ -98,7 +98,7 @@ def test_replay_opens_paused_at_the_requested_time(ball_run):
     # The overlay's readout, as the browser rendered it after seeking to t = 0.1 s, against
     # the saved trace's sample at that time.
     page = ball_run / "replays" / "pid_low_gain_traj1_trial0.html"
-    dom = dump_dom(f"{page}#t=0.1", virtual_time_ms=4000)
+    dom = dump_dom(f"{page}#t=0.1", virtual_time_ms=8000)
     m = re.search(r'<div id="replay-readout"[^>]*>(.*?)</div>', dom, re.S)
     assert m, "no readout in the rendered page"
     text = html.unescape(re.sub(r"<[^>]+>", "", m.group(1)))

@@ -246,4 +246,35 @@ def test_damaged_model_is_reported_once_and_retrained(tmp_path, toy, case, capsy
     assert LWPR.from_bytes(path.read_bytes()).predict(X).tolist() == LWPR.from_bytes(good).predict(X).tolist()
     again = train_map("toy", X, Y, PARAMS, "k1", model_dir=tmp_path, progress=False)
     assert again.cached and capsys.readouterr().err == ""
-    assert sorted(p.name for p in tmp_path.iterdir()) == [path.with_suffix(".json").name, path.name]
+    # nothing left behind but the entry and its lock (drake_tactile.cache.entry_lock)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [path.with_suffix(".json").name, path.name,
+                                                          path.name + ".lock"]
+
+
+def test_concurrent_makers_make_an_entry_once(tmp_path):
+    # Two makers of one entry (two runs or test workers sharing a cache): the second waits
+    # on the entry's lock while the first makes it, then reads what the first wrote.
+    import threading
+    import time
+
+    from drake_tactile.cache import Entry, load_or_make
+
+    entry, made, results = Entry(tmp_path / "thing.bin"), [], []
+
+    def make():
+        made.append(threading.current_thread().name)
+        time.sleep(0.5)
+        return b"made", b"made", {}
+
+    def worker():
+        results.append(load_or_make(entry, lambda data, meta: data, make, label="thing", log=lambda m: None))
+
+    threads = [threading.Thread(target=worker, name=f"maker{i}") for i in range(2)]
+    threads[0].start()
+    time.sleep(0.1)
+    threads[1].start()
+    for t in threads:
+        t.join(10)
+    assert made == ["maker0"]
+    assert sorted(cached for _, _, cached in results) == [False, True]
+    assert all(obj == b"made" for obj, _, _ in results)

@@ -256,7 +256,7 @@ def test_ctrl_c_during_the_trials_stops_every_process_without_a_traceback(tmp_pa
 
 @pytest.mark.parametrize("assignment, message", [
     ("test_steps=-5", "test_steps: must be >= 0"),
-    ("schedule.start=-0.5", r"schedule.start: must be >= 0 \(or -1 for the default\)"),
+    ("schedule.start=-0.5", r"schedule.start: must be in \[0, 10\] \(or -1 for the default\)"),
     ("control.object_loss_m=nan", "control.object_loss_m: must be finite"),
     ("disturbance.force_N=[1e9,0,0]", r"disturbance.force_N\[0\]: must be in \[-1000, 1000\]"),
     ("disturbance.force_N=[nan,0,0]", r"disturbance.force_N\[0\]: must be finite"),
@@ -278,6 +278,7 @@ def test_bad_values_are_rejected_at_resolve_naming_the_key(assignment, message):
 def test_yaml_strings_become_floats_in_lists_too():
     c = ExperimentConfig()
     apply_override(c, "disturbance.force_N=[1e-1,0,-2E+0]")  # YAML 1.1 reads 1e-1 as a string
+    apply_override(c, "disturbance.duration_s=0.1")
     assert c.disturbance.force_N == [0.1, 0.0, -2.0]
     assert resolve(c).disturbance.force_N == [0.1, 0.0, -2.0]
 

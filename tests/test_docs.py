@@ -60,7 +60,7 @@ def test_readme_test_command_is_what_ci_runs():
     ci = [line for line in (REPO / ".ci" / "run").read_text().splitlines()
           if line.strip() and not line.lstrip().startswith("#") and "pytest" in line]
     readme = [line for line in (REPO / "README.md").read_text().splitlines()
-              if line.startswith("python3.11 -m venv") and "pytest" in line]
+              if line.startswith("python3 -m venv") and "pytest" in line]
     assert len(ci) == 1 and readme == ci
 
 

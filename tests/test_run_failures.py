@@ -64,7 +64,7 @@ def test_cli_exit_code_says_whether_trials_failed(tmp_path):
     (lambda c: setattr(c, "strategies", ["warp"]), "unknown strategy 'warp'"),
     (lambda c: (setattr(c, "task", "dumbbell"), setattr(c, "strategies", ["fixed_mass"])),
      "does not apply to task 'dumbbell'"),
-    (lambda c: _constant_mass(c, -0.01), r"schedule.values\[0\]: must be >= 0"),
+    (lambda c: _constant_mass(c, -0.01), r"schedule.values\[0\]: must be in \[0, 10\]"),
     (lambda c: setattr(c.control.kalman, "Q0", 0.0), "control.kalman.Q0: must be > 0"),
     (lambda c: setattr(c, "test_trajectories", [3.0]), "reach"),
     (lambda c: setattr(c.trajectory, "time_step", 2e-3), "time_step"),

@@ -8,7 +8,12 @@ from drake_tactile.config.check import NONNEGATIVE, POSITIVE, ConfigError, FINIT
 from drake_tactile.config.control import ControlConfig
 from drake_tactile.config.learning import LearningConfig
 from drake_tactile.config.motion import DataConfig, PidConfig, TrajectoryConfig
-from drake_tactile.config.scene import SceneConfig
+from drake_tactile.config.scene import MAX_OBJECT_MASS, SceneConfig
+
+MAX_TRIALS = 1000
+"""The most trials per (strategy, trajectory) a config may ask for: 1000 trials of one are
+~1.5 h of one core's plant steps at the paper's lengths; replicates of more belong in a
+sweep over seeds (experiments/sweep.py --seeds)."""
 from drake_tactile.config.sensing import DisturbanceConfig, SensingConfig
 
 @dataclass
@@ -20,8 +25,9 @@ class MassScheduleConfig:
     ``sine``: start + amplitude sin(2 pi t / period); ``steps``: ``values[i]`` from
     ``times[i]`` [s] on (``values[0]`` before ``times[0]``)."""
     RULES: ClassVar[dict] = {
-        "kind": Rule(choices=("linear", "sine", "steps")), "start": Rule(low=0.0, sentinel=-1.0),
-        "end": Rule(low=0.0, sentinel=-1.0), "period": POSITIVE, "times": NONNEGATIVE, "values": NONNEGATIVE}
+        "kind": Rule(choices=("linear", "sine", "steps")), "start": Rule(low=0.0, high=MAX_OBJECT_MASS, sentinel=-1.0),
+        "end": Rule(low=0.0, high=MAX_OBJECT_MASS, sentinel=-1.0), "amplitude": Rule(low=0.0, high=MAX_OBJECT_MASS),
+        "period": POSITIVE, "times": NONNEGATIVE, "values": Rule(low=0.0, high=MAX_OBJECT_MASS)}
     """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
 
 
@@ -48,7 +54,7 @@ class MassScheduleConfig:
 class ExperimentConfig:
     """One whole experiment (``experiments/run_diagram.py``)."""
     RULES: ClassVar[dict] = {
-        "trials": Rule(low=1), "seed": NONNEGATIVE,
+        "trials": Rule(low=1, high=MAX_TRIALS), "seed": NONNEGATIVE,
         "test_trajectories": FINITE, "training_trajectories": FINITE, "validation_trajectories": FINITE,
         "split": Rule(choices=("test", "validation")), "protocol": Rule(choices=("project", "paper")),
         "test_steps": NONNEGATIVE}

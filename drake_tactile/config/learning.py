@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import ClassVar
 
 from drake_tactile.config.check import NONNEGATIVE, POSITIVE, ConfigError, Rule
+from drake_tactile.config.scene import MASS, MAX_OBJECT_MASS
 
 @dataclass
 class LwprParams:
@@ -64,8 +65,8 @@ docs/defaults.md, "Learning from a real robot's signals")."""
 class LearningConfig:
     """What is learned from the PID data (paper 6.5)."""
     RULES: ClassVar[dict] = {
-        "m1": NONNEGATIVE, "m2": Rule(low=0.0, open=True, sentinel=-1.0),
-        "direct_masses": Rule(low=0.0, min_length=1),
+        "m1": MASS, "m2": Rule(low=0.0, high=MAX_OBJECT_MASS, open=True, sentinel=-1.0),
+        "direct_masses": Rule(low=0.0, high=MAX_OBJECT_MASS, min_length=1),
         "torque_excited_copies": Rule(low=0, sentinel=-1), "sensor_excited_copies": Rule(low=0, sentinel=-1),
         "direct_excited_copies": Rule(low=0, sentinel=-1), "direct_structured_excited_copies": Rule(low=0, sentinel=-1),
         "direct_structured_rate_cutoff_hz": Rule(low=0.0, high=500.0),

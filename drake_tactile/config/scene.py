@@ -7,7 +7,14 @@ from typing import ClassVar
 
 from pydrake.multibody.plant import MultibodyPlantConfig
 
-from drake_tactile.config.check import NONNEGATIVE, POSITIVE
+from drake_tactile.config.check import NONNEGATIVE, POSITIVE, Rule
+
+MAX_OBJECT_MASS = 10.0
+"""The heaviest object mass a config may ask for (the paper's units; its masses are at most
+0.06). The grip holds at most 12.5 N in its strongest direction (``experiments/grip_limits.py``),
+so anything above ~1.3 falls out of the hand at rest: masses up to 10 are allowed so that such
+failures can be run and recorded (tests/test_run_failures.py), anything beyond is a typo."""
+MASS = Rule(low=0.0, high=MAX_OBJECT_MASS)
 
 @dataclass
 class SceneConfig:
@@ -18,7 +25,7 @@ class SceneConfig:
     """
     RULES: ClassVar[dict] = {
         "pad_stiffness": POSITIVE, "pad_damping": NONNEGATIVE,
-        "finger_preload": POSITIVE, "initial_mass": NONNEGATIVE, "mass_floor": POSITIVE, "settle_time": POSITIVE}
+        "finger_preload": POSITIVE, "initial_mass": MASS, "mass_floor": POSITIVE, "settle_time": POSITIVE}
     """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
 
 

@@ -14,6 +14,9 @@ from . import _fileformat
 from . import _layout as K
 from . import _packed, _predict, _train
 
+_UMASK = os.umask(0o022)  # read once at import (os.umask only reads by setting)
+os.umask(_UMASK)
+
 __all__ = ["LWPR", "NotFittedError"]
 
 _FORMAT = _fileformat.FORMAT
@@ -780,13 +783,15 @@ class LWPR:
 
     def save(self, path):
         """Write the model to ``path`` as an uncompressed .npz (no pickle), atomically
-        (a temporary file in the same directory renamed over ``path``).  The format
+        (a temporary file in the same directory renamed over ``path``), with the modes of
+        the user's umask.  The format
         is documented in ``drake_tactile/lwpr/_fileformat.py``."""
         data = self.to_bytes()
         path = os.fspath(path)
         fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)),
                                    prefix="." + os.path.basename(path) + ".", suffix=".tmp")
         try:
+            os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp's 0600: the modes open() would give instead
             with os.fdopen(fd, "wb") as f:
                 f.write(data)
             os.replace(tmp, path)
