@@ -87,3 +87,41 @@ def test_workers_die_with_a_killed_parent(tmp_path):
     while time.time() < deadline and any(Path(f"/proc/{p}").exists() for p in pids):
         time.sleep(0.1)
     assert not any(Path(f"/proc/{p}").exists() for p in pids)
+
+
+def _masks(_):
+    status = dict(line.split(":", 1) for line in open("/proc/self/status") if line.startswith(("SigBlk", "SigIgn")))
+    return {k: int(v.strip(), 16) for k, v in status.items()}
+
+
+def test_a_client_without_the_pools_credentials_is_refused():
+    # Any local process could otherwise run code in the workers (Client(address).run(f)).
+    import ssl
+
+    from distributed import Client
+    from distributed.security import Security
+
+    with Pool(2) as pool:
+        address = pool.client.scheduler.address
+        assert address.startswith("tls://")
+        assert pool.submit(_affine, 4, {"k": 2}, 1).result() == 9  # the pool itself works
+        with pytest.raises(Exception):  # plain TCP to the TLS port: the handshake fails
+            Client(address.replace("tls://", "tcp://"), timeout="3s")
+        # TLS without the pool's certificates: a fresh CA of its own, which the scheduler does not trust
+        with pytest.raises((OSError, ssl.SSLError, TimeoutError)):
+            Client(address, security=Security.temporary(), timeout="3s")
+        assert pool.submit(_affine, 1, {"k": 1}, 1).result() == 2  # still serving its own client
+
+
+def test_workers_start_with_ctrl_c_held_and_sigterm_free():
+    # The pool starts with SIGINT, SIGTERM and SIGHUP blocked (a Ctrl-C meanwhile reaches
+    # no worker while it imports); each worker then ignores SIGINT and lets SIGTERM (its
+    # death with the parent) and SIGHUP through again.
+    with Pool(2) as pool:
+        masks = list(pool.map_unordered(_masks, range(2)))
+        here = _masks(None)
+    bit = {s: 1 << (int(s) - 1) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    for m in masks:
+        assert m["SigIgn"] & bit[signal.SIGINT]
+        assert not m["SigBlk"] & (bit[signal.SIGTERM] | bit[signal.SIGHUP])
+    assert not here["SigBlk"] & (bit[signal.SIGINT] | bit[signal.SIGTERM] | bit[signal.SIGHUP])  # the tool's own
