@@ -536,7 +536,8 @@ def _signal_early(sig, label):
         leftovers = sorted(p.name for p in P.scratch.iterdir() if p.name.startswith(f".{out.name}"))
         ok = code == 130 and "Traceback" not in rest and len(lines) == 1 and not leftovers and not out.exists()
         return (label, code, last_line(rest), ok,
-                f"lines after the signal: {len(lines)}; traceback: {'Traceback' in rest}; left behind: {leftovers}")
+                f"lines after the signal: {len(lines)} ({' / '.join(ln[:60] for ln in lines[:3])}); "
+                f"traceback: {'Traceback' in rest}; left behind: {leftovers}")
     probe.__name__ = f"probe_early_{sig}"
     return probe
 
