@@ -532,7 +532,7 @@ def _signal_early(sig, label):
             proc.send_signal(sig)
         rest = proc.stderr.read()
         code = proc.wait(timeout=60)
-        lines = [ln for ln in rest.strip().splitlines() if ln.strip() and not ln.startswith(" ")]
+        lines = [ln for ln in rest.splitlines() if ln.strip() and not ln.startswith(" ")]  # notes are indented
         leftovers = sorted(p.name for p in P.scratch.iterdir() if p.name.startswith(f".{out.name}"))
         ok = code == 130 and "Traceback" not in rest and len(lines) == 1 and not leftovers and not out.exists()
         return (label, code, last_line(rest), ok,
