@@ -26,6 +26,7 @@ import sys
 import time
 from pathlib import Path
 
+from drake_tactile.results_folder import check_output_folder
 from drake_tactile.cli import add_config_arguments, checking, experiment_config, run
 from drake_tactile.dagger_study import run_study
 from drake_tactile.resolve import resolve
@@ -51,8 +52,7 @@ def _main(argv) -> int:
             raise ValueError(f"--rounds must be >= 0, got {args.rounds}")
         config.strategies = ["direct"]
         config = resolve(config)
-        if out.exists() and not out.is_dir():
-            raise ValueError(f"--out {out}: exists and is not a folder")
+        check_output_folder(out, "--out")
     t0 = time.perf_counter()
     doc = run_study(config, args.rounds, out)
     ref = doc["reference"]

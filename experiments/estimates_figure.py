@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from drake_tactile.results_folder import check_output_file
 from drake_tactile.cli import InputError, checking, run
 
 
@@ -48,6 +49,7 @@ def _main(argv) -> int:
     ap.add_argument("--out", type=Path, default=Path("docs/estimates_realistic.png"))
     args = ap.parse_args(argv)
     with checking():
+        check_output_file(args.out, "--out")
         cfg_path = args.run / "config.yaml"
         if not cfg_path.is_file():
             raise InputError(f"{args.run} is not a run folder (no config.yaml)")

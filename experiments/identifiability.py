@@ -21,7 +21,9 @@ import json
 import sys
 
 
-from drake_tactile.cli import add_config_arguments, experiment_config, run
+from drake_tactile.artifacts import atomic_write_text
+from drake_tactile.cli import add_config_arguments, checking, experiment_config, run
+from drake_tactile.results_folder import check_output_file
 from drake_tactile.inertial import PI_NAMES
 from drake_tactile.payload_regressor import PayloadRegressor, identifiability, trajectory_samples
 from drake_tactile.sensing import resolve_sensing
@@ -41,7 +43,10 @@ def _main(argv) -> int:
     add_config_arguments(p)
     p.add_argument("--out", default=None, help="write the JSON here too")
     args = p.parse_args(argv)
-    cfg = experiment_config(args)
+    with checking():
+        cfg = experiment_config(args)
+        if args.out:
+            check_output_file(args.out, "--out")
     noise = resolve_sensing(cfg.sensing).torque_noise_std if args.noise is None else args.noise
     if not noise > 0:
         raise SystemExit("--noise must be > 0")
@@ -84,8 +89,7 @@ def _main(argv) -> int:
         print(f"  s{i + 1}: std {std:8.2e}  {text}", file=sys.stderr)
     text = json.dumps(out)
     if args.out:
-        with open(args.out, "w") as f:
-            f.write(text + "\n")
+        atomic_write_text(args.out, text + "\n")
     print(text)
 
 

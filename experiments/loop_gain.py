@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from drake_tactile.artifacts import atomic_write, atomic_write_text, strict_json_dumps
+from drake_tactile.results_folder import check_output_folder
 from drake_tactile.cli import add_config_arguments, checking, experiment_config, run
 from drake_tactile.models import prepare_models
 from drake_tactile.resolve import resolve
@@ -72,6 +73,7 @@ def _main(argv) -> int:
             raise ValueError("--every and --response-steps must be >= 1")
         out = Path(args.out) if args.out else REPO / "results" / "loop_gain" / \
             f"{config.task}_{args.strategy}_{trajectory:g}"
+        check_output_folder(out, "--out")
     models, _ = prepare_models(config)
     sensitivity = REGISTRY[args.strategy].sensitivity
     t0 = time.perf_counter()

@@ -16,6 +16,7 @@ the added cost a step over the bare plant against N; writes the numbers as a mar
 import argparse
 import csv
 import json
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -23,6 +24,10 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+from drake_tactile.artifacts import atomic_write_text, save_figure  # noqa: E402
+from drake_tactile.cli import checking, run  # noqa: E402
+from drake_tactile.results_folder import check_output_file  # noqa: E402
 
 KEY = "control.estimator_period_steps"
 METRICS = (("mass_nmse", "mass nMSE", 1.0), ("ee_tracking_rmse_m", "hand RMSE [mm]", 1e3))
@@ -64,14 +69,22 @@ def _cost_for(name: str, costs: list):
     return None
 
 
-def main() -> None:
+def main(argv=None) -> int:
+    return run(_main, argv, tool="period_curve")
+
+
+def _main(argv) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("folders", nargs="+", type=Path)
     p.add_argument("--cost", type=Path, action="append", default=[],
                    help="benchmarks/step_cost.py --period-steps output (repeatable, one a task)")
     p.add_argument("--out", type=Path, default=Path("docs/period_curve.png"))
     p.add_argument("--table", type=Path, help="write the numbers as markdown here (default: print)")
-    args = p.parse_args()
+    args = p.parse_args(argv)
+    with checking():
+        check_output_file(args.out, "--out")
+        if args.table:
+            check_output_file(args.table, "--table")
     sweeps = {folder.name: read_sweep(folder) for folder in args.folders}
     costs = [read_cost(path) for path in args.cost]
     n_cols = len(METRICS) + (1 if costs else 0)
@@ -128,16 +141,15 @@ def main() -> None:
         for strategy, by_n in by_strategy.items():
             lines.append(f"| {strategy} | " + " | ".join(f"{by_n[n]:.2f}" if n in by_n else "–" for n in ns) + " |")
         lines.append("")
-    fig.tight_layout()
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=110)
+    save_figure(fig, args.out, dpi=110)
     text = "\n".join(lines) + "\n"
     if args.table:
-        args.table.write_text(text)
+        atomic_write_text(args.table, text)
     else:
         print(text)
     print(f"wrote {args.out}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

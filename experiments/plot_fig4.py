@@ -11,7 +11,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from drake_tactile.cli import run  # noqa: E402
+from drake_tactile.cli import checking, run  # noqa: E402
+from drake_tactile.results_folder import check_output_file  # noqa: E402
 from drake_tactile.cache import DATA_DIR  # noqa: E402
 from drake_tactile.data import collect  # noqa: E402
 from drake_tactile.plots import plot_sensor_projection  # noqa: E402
@@ -28,7 +29,12 @@ def _main(argv) -> int:
     p.add_argument("--data", default=str(DATA_DIR), help="data/cache directory")
     p.add_argument("--out", default="results/fig4_sensor_projection.png")
     args = p.parse_args(argv)
-    masses = [float(m) for m in args.masses.split(",")]
+    with checking():
+        check_output_file(args.out, "--out")
+        try:
+            masses = [float(m) for m in args.masses.split(",")]
+        except ValueError:
+            raise ValueError(f"--masses {args.masses!r}: expected comma-separated numbers") from None
     paths = collect("ball", masses, [args.trajectory], cache_dir=args.data)
     out = plot_sensor_projection(paths, args.out)
     print(out)

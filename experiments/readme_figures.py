@@ -37,7 +37,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from drake_tactile.cli import run  # noqa: E402
+from drake_tactile.cli import checking, run  # noqa: E402
+from drake_tactile.results_folder import check_output_folder  # noqa: E402
 from drake_tactile.dagger_study import plot_study as plot_dagger  # noqa: E402
 from drake_tactile.figures import plot_tracking_error  # noqa: E402
 from drake_tactile.plots import plot_loop_gain  # noqa: E402
@@ -53,7 +54,8 @@ def _main(argv) -> int:
     p.add_argument("--out", default=str(REPO / "docs"), help="output folder (default: the repo's docs/)")
     p.add_argument("--results", default=str(REPO / "results"), help="the results folder (default: the repo's)")
     args = p.parse_args(argv)
-    out, res = Path(args.out), Path(args.results)
+    with checking():
+        out, res = check_output_folder(args.out, "--out"), Path(args.results)
     out.mkdir(parents=True, exist_ok=True)
     written, missing = [], []
 

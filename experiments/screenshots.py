@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_tactile.cli import run
+from drake_tactile.cli import checking, run
+from drake_tactile.results_folder import check_output_folder
 from drake_tactile.browser import find_chromium, pixels_unlike, read_png, replay_screenshot, screenshot
 from drake_tactile.config import ExperimentConfig
 from drake_tactile.replay import load_trace, run_config_path, write_replay
@@ -77,7 +78,8 @@ def _main(argv) -> int:
     if find_chromium() is None:
         print("error: no Chromium found (apt-get install chromium, or set $CHROMIUM)", file=sys.stderr)
         return 2
-    out = Path(args.out)
+    with checking():
+        out = check_output_folder(args.out, "--out")
     out.mkdir(parents=True, exist_ok=True)
     report = {}
     with tempfile.TemporaryDirectory() as tmp:
