@@ -515,9 +515,11 @@ def probe_lwpr_save_mode(P: Probes):
     return ("LWPR.save under umask 022", r.returncode, mode or last_line(r.stderr), mode == "0o644", "expected 0o644")
 
 
-def _signal_early(sig, label):
-    def probe(P: Probes):
-        out = P.scratch / f"out_early_{sig}"
+def _signal_early(sig, label, delays=(0.1, 0.4, 0.8, 1.2, 1.8, 2.5)):
+    """``sig`` at several moments after the run's first line, while its pool starts and its
+    workers import (each moment one run): every run must end with one line and exit 130."""
+    def once(P: Probes, delay: float):
+        out = P.scratch / f"out_early_{sig}_{delay:g}"
         cmd = f"{P.tool('run_diagram')} --task ball --quick --strategies pid_low_gain --set data.workers=2 --out {out}"
         proc = subprocess.Popen(shlex.split(cmd), cwd=P.scratch, env=P.env, stderr=subprocess.PIPE, text=True,
                                 start_new_session=True,
@@ -525,9 +527,9 @@ def _signal_early(sig, label):
         seen, deadline = "", time.time() + 120
         while "running with" not in seen and time.time() < deadline and proc.poll() is None:
             seen += proc.stderr.readline()
-        time.sleep(0.3)  # the pool is starting: its workers are importing
+        time.sleep(delay)
         if sig == signal.SIGINT:
-            os.killpg(proc.pid, sig)
+            os.killpg(proc.pid, sig)  # Ctrl-C: the whole foreground process group
         else:
             proc.send_signal(sig)
         rest = proc.stderr.read()
@@ -535,9 +537,17 @@ def _signal_early(sig, label):
         lines = [ln for ln in rest.splitlines() if ln.strip() and not ln.startswith(" ")]  # notes are indented
         leftovers = sorted(p.name for p in P.scratch.iterdir() if p.name.startswith(f".{out.name}"))
         ok = code == 130 and "Traceback" not in rest and len(lines) == 1 and not leftovers and not out.exists()
-        return (label, code, last_line(rest), ok,
-                f"lines after the signal: {len(lines)} ({' / '.join(ln[:60] for ln in lines[:3])}); "
-                f"traceback: {'Traceback' in rest}; left behind: {leftovers}")
+        return ok, code, lines, leftovers, "Traceback" in rest
+
+    def probe(P: Probes):
+        runs = [(d, *once(P, d)) for d in delays]
+        bad = [r for r in runs if not r[1]]
+        last = runs[-1] if not bad else bad[0]
+        return (label, last[2], last[3][-1] if last[3] else "", not bad,
+                f"{len(runs) - len(bad)} of {len(runs)} runs clean (signal {', '.join(f'{d:g}' for d in delays)} s "
+                f"after the first line)" + ("" if not bad else f"; at {bad[0][0]:g} s: exit {bad[0][2]}, "
+                f"{len(bad[0][3])} lines ({' / '.join(ln[:50] for ln in bad[0][3][:3])}), traceback {bad[0][5]}, "
+                f"left {bad[0][4]}"))
     probe.__name__ = f"probe_early_{sig}"
     return probe
 

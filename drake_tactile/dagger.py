@@ -59,7 +59,7 @@ from drake_tactile.simulation import run_trial
 from drake_tactile.rig import build_rig, reset_rig
 from drake_tactile.strategies import Models
 from drake_tactile.trajectories import arm_kinematics, joint_trajectory
-from drake_tactile.trials import TrialFailure, mass_schedule
+from drake_tactile.trials import TrialFailure, mass_schedule, shift_schedule
 
 DAGGER_VERSION = 1
 """Bumped when the meaning of a recorded round changes (a new key for every recording)."""
@@ -125,14 +125,17 @@ def record_dagger_trial(config: ExperimentConfig, direct_model, trajectory: floa
     jt = joint_trajectory(config.task, trajectory, config.trajectory)
     n_steps = jt.n_steps if config.data.max_steps <= 0 else min(jt.n_steps, config.data.max_steps)
     masses = mass_schedule(config, jt.n_steps)[:n_steps]
+    shifts = shift_schedule(config, jt.n_steps)
+    shifts = None if shifts is None else shifts[:n_steps]
     if rig is None:
         rig = build_rig("direct", config, jt, Models(direct=direct_model), log_ports=RECORDED_PORTS)
-    reset_rig(rig, config, masses[0], seed)
+    reset_rig(rig, config, masses[0], seed, 0.0 if shifts is None else shifts[0])
     context = rig.simulator.get_context()
     offset = float(np.linalg.norm(rig.scene.object_displacement(rig.station.plant_context(context))))
     if not offset < config.control.object_loss_m:
         raise TrialFailure(f"DAgger trial on {trajectory:g}: object not held after settling ({offset * 1e3:.1f} mm)")
-    set_masses = run_trial(rig.simulator, rig.station, n_steps, lambda k, t: masses[k])
+    set_masses = run_trial(rig.simulator, rig.station, n_steps, lambda k, t: masses[k],
+                           shift_fn=None if shifts is None else (lambda k, t: shifts[k]))
     logs = {k: rig.loggers[k].FindLog(context) for k in (*RECORDED_PORTS, "s")}
     if logs["arm.sample"].sample_times().size != n_steps + 1:
         raise RuntimeError(f"expected {n_steps + 1} logged samples, got {logs['arm.sample'].sample_times().size}")

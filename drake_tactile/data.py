@@ -45,7 +45,7 @@ from drake_tactile.sensing import canonical_sensing
 from drake_tactile.simulation import run_trial
 from drake_tactile.rig import Rig, build_rig, reset_rig
 from drake_tactile.strategies import Models
-from drake_tactile.tasks import check_task
+from drake_tactile.tasks import check_task, task_spec
 from drake_tactile.trajectories import (
     JointTrajectory,
     arm_kinematics,
@@ -71,6 +71,9 @@ class CollectionConfigs:
     """The experiment's seed (``ExperimentConfig.seed``): seeds the recorded trials' noise."""
     scene_overrides: dict = dataclasses.field(default_factory=dict)
     """Fields of SceneConfig other than ``task`` to change (e.g. pad stiffness)."""
+    moving: bool = False
+    """For a task whose mass distribution moves: the weight moves on the task's schedule
+    during each recording (the direct maps' unlabelled contexts); else it stays at shift 0."""
 
     def scene(self, task: str) -> SceneConfig:
         return dataclasses.replace(SceneConfig(task=task), **self.scene_overrides)
@@ -96,13 +99,15 @@ def trial_key(task: str, mass: float, trajectory: float, configs: CollectionConf
     extra = f"v{FORMAT_VERSION} {task} m={mass!r} traj={trajectory!r} seed={configs.seed}"
     if copy:
         extra += f" excited copy {copy}: {dump_config(configs.data.excitation)}"
+    if configs.moving:
+        extra += " weight moving on the task's schedule"
     sensing = canonical_sensing(configs.sensing)
     return config_hash(configs.scene(task), configs.trajectory, configs.pid, data, sensing, length=12) + "_" + \
         hashlib.sha256(extra.encode()).hexdigest()[:8]
 
 
 def trial_name(task: str, mass: float, trajectory: float, configs: CollectionConfigs, copy: int = 0) -> str:
-    tag = f"_x{copy}" if copy else ""
+    tag = (f"_x{copy}" if copy else "") + ("_moving" if configs.moving else "")
     return f"{task}_m{mass:.4f}_traj{trajectory:g}{tag}_{trial_key(task, mass, trajectory, configs, copy)}"
 
 
@@ -142,20 +147,27 @@ def build_collection_rig(task: str, jt: JointTrajectory, configs: CollectionConf
     return rig
 
 
-def initialize_trial(rig: Rig, mass: float, seed: int = 0) -> np.ndarray:
+def initialize_trial(rig: Rig, mass: float, seed: int = 0, shift: float = 0.0) -> np.ndarray:
     """Starts a recording at ``mass`` (:func:`~drake_tactile.rig.reset_rig`: the station
     reset, pads and object at rest with the arm still at the trajectory's start pose, sensors
     latched and seeded from ``seed``, the PID integral holding the arm against gravity).
     Returns the hold torque."""
-    return reset_rig(rig, None, check_mass(mass), seed)
+    return reset_rig(rig, None, check_mass(mass), seed, shift)
 
 
-def record_trial(rig: Rig, mass: float, n_steps: int | None = None, mass_fn=None, seed: int = 0) -> dict:
+def record_trial(rig: Rig, mass: float, n_steps: int | None = None, mass_fn=None, seed: int = 0,
+                 shifts=None) -> dict:
     """Runs one PID trial (``n_steps`` steps, default the whole trajectory) and returns the
-    sample arrays (:data:`ARRAYS`), first invalid sample dropped."""
+    sample arrays (:data:`ARRAYS`), first invalid sample dropped. ``shifts``: the moving
+    weight's shift at every step (a task whose mass distribution moves; the mass then holds
+    at ``mass`` unless ``mass_fn`` is given)."""
     n_steps = rig.jt.n_steps if n_steps is None else int(n_steps)
-    initialize_trial(rig, mass, seed)
-    masses = run_trial(rig.simulator, rig.station, n_steps, mass_fn)
+    initialize_trial(rig, mass, seed, 0.0 if shifts is None else float(shifts[0]))
+    if shifts is not None:
+        mass_fn = mass_fn or (lambda k, t: mass)
+        masses = run_trial(rig.simulator, rig.station, n_steps, mass_fn, shift_fn=lambda k, t: shifts[k])
+    else:
+        masses = run_trial(rig.simulator, rig.station, n_steps, mass_fn)
     context = rig.simulator.get_context()
     logs = {k: lg.FindLog(context) for k, lg in rig.loggers.items()}
     times = logs["arm.sample"].sample_times()
@@ -219,7 +231,10 @@ def _record_one(task, mass, trajectory, copy, configs, path) -> tuple[str, float
     n_steps = jt.n_steps if configs.data.max_steps <= 0 else min(jt.n_steps, configs.data.max_steps)
     key = trial_key(task, mass, trajectory, configs, copy)
     seed = trial_seed(key, configs.seed)
-    arrays = record_trial(rig, mass, n_steps, seed=seed)
+    dist = task_spec(task).distribution
+    if configs.moving and dist is None:
+        raise ValueError(f"the {task} task's object has no moving weight")
+    arrays = record_trial(rig, mass, n_steps, seed=seed, shifts=dist.shifts(n_steps) if configs.moving else None)
     errors = tracking_errors(rig, arrays)
     metadata = {
         "task": task,
@@ -227,6 +242,7 @@ def _record_one(task, mass, trajectory, copy, configs, path) -> tuple[str, float
         "mass_set": float(arrays["mass"][0]),
         "trajectory": trajectory,
         "excitation_copy": int(copy),
+        "weight_moving": bool(configs.moving),
         "n_samples": int(n_steps),
         "key": key,
         "noise_seed": seed,

@@ -37,7 +37,7 @@ def prepare_models(config: ExperimentConfig, progress: bool = True, pool=None) -
     ``dagger`` (rounds, recorded samples, held-out nMSE on the PID and the recorded parts);
     the direct map's record has its ``samples`` and ``training_samples`` in either case."""
     wanted = {m for s in config.strategies for m in REGISTRY[s].needs}
-    cc = collection_configs(config)
+    ccs = {kind: collection_configs(config, kind) for kind in ("torque", "sensor", "direct", "direct_structured")}
     m1, m2 = config.learning.m1, config.learning.m2
     models, regression = Models(), {}
     var_tau, var_s = observation_noise_variances(resolve_sensing(config.sensing))
@@ -47,9 +47,9 @@ def prepare_models(config: ExperimentConfig, progress: bool = True, pool=None) -
 
     def dataset(masses, kind):
         copies, hz = config.learning.excited_copies(kind), config.learning.input_filter(kind)
-        key = (tuple(masses), copies, hz)
+        key = (tuple(masses), copies, hz, ccs[kind].moving)
         if key not in datasets:
-            datasets[key] = load_dataset(config.task, masses, config.training_trajectories, cc, copies=copies,
+            datasets[key] = load_dataset(config.task, masses, config.training_trajectories, ccs[kind], copies=copies,
                                          input_filter_hz=hz, progress=progress, pool=pool)
         return datasets[key]
 
@@ -59,10 +59,10 @@ def prepare_models(config: ExperimentConfig, progress: bool = True, pool=None) -
         if tm.nmse_plain is not None:
             regression[name]["nmse_own_trajectories"] = tm.nmse_plain
         # Whole trajectories never trained on: the validation trajectories' PID data.
-        paths = collect(config.task, masses, config.validation_trajectories, cc, progress=False)
+        paths = collect(config.task, masses, config.validation_trajectories, ccs[kind], progress=False)
 
         def load_xy():
-            d = load_dataset(config.task, masses, config.validation_trajectories, cc, progress=False,
+            d = load_dataset(config.task, masses, config.validation_trajectories, ccs[kind], progress=False,
                              input_filter_hz=config.learning.input_filter(kind))
             parts = [xy(d, i) for i in range(len(masses))]
             return np.vstack([p[0] for p in parts]), np.vstack([p[1] for p in parts])
@@ -72,10 +72,14 @@ def prepare_models(config: ExperimentConfig, progress: bool = True, pool=None) -
 
     # The validation trajectories' PID data at every mass a wanted map has, recorded at once
     # (in parallel) before the maps are evaluated on them.
-    val_masses = sorted(({m1, m2} if wanted & {"torque", "sensor"} else set())
-                        | (set(config.learning.direct_masses) if wanted & {"direct", "direct_structured"} else set()))
-    if val_masses:
-        collect(config.task, val_masses, config.validation_trajectories, cc, progress=progress, pool=pool)
+    val = {}  # recorded with the weight moving -> (collection configs, masses)
+    for kinds, masses in ((("torque", "sensor"), {m1, m2}), (("direct", "direct_structured"),
+                                                             set(config.learning.direct_masses))):
+        if wanted & set(kinds):
+            configs = ccs[kinds[0]]
+            val.setdefault(configs.moving, (configs, set()))[1].update(masses)
+    for configs, masses in val.values():
+        collect(config.task, sorted(masses), config.validation_trajectories, configs, progress=progress, pool=pool)
     # An untrained direct map is fitted in two processes (its data recorded first): a pool
     # worker fits all its outputs but the last while the linear-in-mass maps train here,
     # then train_direct below fits the last and joins the helper's (LWPR.join_outputs; a
@@ -157,6 +161,6 @@ def _train_direct_part(config: ExperimentConfig, columns) -> str:
     """The helper's body: the resolved config -> the direct map's outputs ``columns`` fitted
     into the model cache's part file; returns its path."""
     base = load_dataset(config.task, config.learning.direct_masses, config.training_trajectories,
-                        collection_configs(config), copies=config.learning.excited_copies("direct"), progress=False,
+                        collection_configs(config, "direct"), copies=config.learning.excited_copies("direct"), progress=False,
                         input_filter_hz=config.learning.input_filter("direct"))
     return str(train_direct_part(base, config.learning.direct, columns))

@@ -14,6 +14,8 @@ browser with no server. Shown:
   kappa (rest - q_pad) = -kappa s minus the pad's preload (the force it presses with on a
   weightless object at rest). An arrow pointing at the pad is extra pressing, one pointing
   away from it is relief; length ``force_scale`` metres per newton;
+* for an object whose mass distribution moves, its weight (orange) where the trace's
+  ``shift`` puts it along the rod;
 * an overlay with the trial's name, the time, the true mass, the estimate (if the
   strategy estimates one) and the hand's distance from the desired point.
 
@@ -58,6 +60,7 @@ from drake_tactile.scene import build_scene
 DESIRED_RGBA = Rgba(0.1, 0.35, 0.95, 1.0)
 ACTUAL_RGBA = Rgba(0.6, 0.1, 0.75, 1.0)
 FORCE_RGBA = Rgba(0.0, 0.75, 0.85, 1.0)
+WEIGHT_RGBA = Rgba(0.95, 0.6, 0.1, 1.0)
 BACKGROUND_RGB = (0.93, 0.94, 0.96)
 """The 3-D view's (uniform) background colour."""
 
@@ -306,6 +309,11 @@ def write_replay(trace, config=None, out_html=None, *, fps: float = 50.0, force_
     meshcat.SetLine("/replay/actual_path", _line(np.asarray(data["p"], float)), 2.0, ACTUAL_RGBA)
     meshcat.SetObject("/replay/desired_point", Sphere(0.006), Rgba(DESIRED_RGBA.r(), DESIRED_RGBA.g(),
                                                                      DESIRED_RGBA.b(), 0.6))
+    dist = scene.distribution
+    weight = dist is not None and "shift" in data
+    if weight:  # the moving weight, drawn where the trace's shift puts it along the rod
+        meshcat.SetObject("/replay/weight", Sphere(dist.weight_radius), WEIGHT_RGBA)
+        shifts = np.asarray(data["shift"], dtype=float)
     arrows = force_scale > 0 and "s" in data
     if arrows:
         kappa = scene_config.pad_stiffness
@@ -319,6 +327,9 @@ def write_replay(trace, config=None, out_html=None, *, fps: float = 50.0, force_
         plant.SetPositions(plant_context, q[k])
         diagram.ForcedPublish(context)
         meshcat.SetTransform("/replay/desired_point", RigidTransform(np.asarray(data["p_d"][k], float)), float(t))
+        if weight:
+            X_WB = plant.EvalBodyPoseInWorld(plant_context, scene.object_bodies[0])
+            meshcat.SetTransform("/replay/weight", RigidTransform(X_WB.multiply(dist.offset(shifts[k]))), float(t))
         if arrows:
             R_WG = scene.grasp_frame.CalcPoseInWorld(plant_context).rotation()
             for i, joint in enumerate(scene.pad_joints):
@@ -343,6 +354,7 @@ def write_replay(trace, config=None, out_html=None, *, fps: float = 50.0, force_
         "t": np.round(times, 4).tolist(),
         "m_true": None if "m_true" not in data else np.round(data["m_true"][idx], 6).tolist(),
         "m_hat": None if "m_hat" not in data else np.round(data["m_hat"][idx], 6).tolist(),
+        "weight_mm": None if not weight else np.round(shifts[idx] * dist.travel * 1e3, 1).tolist(),
         "err_mm": np.round(np.linalg.norm(np.asarray(data["p"])[idx] - np.asarray(data["p_d"])[idx], axis=1) * 1e3,
                            3).tolist(),
         "force_scale": force_scale if arrows else None,
@@ -396,6 +408,7 @@ _OVERLAY = """
     let s = "t " + d.t[i].toFixed(2) + " s";
     if (d.m_true) s += " &middot; mass " + d.m_true[i].toFixed(4);
     if (d.m_hat) s += " &middot; estimate " + d.m_hat[i].toFixed(4);
+    if (d.weight_mm) s += " &middot; weight at " + d.weight_mm[i].toFixed(0) + " mm";
     s += " &middot; hand error " + d.err_mm[i].toFixed(2) + " mm";
     document.getElementById("replay-readout").innerHTML = s;
     window.requestAnimationFrame(show);

@@ -150,12 +150,17 @@ def trial_trajectories(config: ExperimentConfig) -> list[float]:
     return list(config.validation_trajectories if config.split == "validation" else config.test_trajectories)
 
 
-def collection_configs(config: ExperimentConfig) -> CollectionConfigs:
+def collection_configs(config: ExperimentConfig, kind: str = "torque") -> CollectionConfigs:
+    """The configs of the PID recordings that map ``kind`` learns from: the run's station,
+    path, PID, data and sensing; for a task whose mass distribution moves, the direct maps'
+    unlabelled contexts are recorded with the weight moving (``CollectionConfigs.moving``),
+    the labelled maps' with it at shift 0."""
     default = SceneConfig(task=config.task)
     overrides = {
         f.name: getattr(config.scene, f.name)
         for f in dataclasses.fields(SceneConfig)
         if f.name != "task" and getattr(config.scene, f.name) != getattr(default, f.name)
     }
+    moving = task_spec(config.task).distribution is not None and kind in ("direct", "direct_structured")
     return CollectionConfigs(trajectory=config.trajectory, pid=config.pid, data=config.data, sensing=config.sensing,
-                             seed=config.seed, scene_overrides=overrides)
+                             seed=config.seed, scene_overrides=overrides, moving=moving)

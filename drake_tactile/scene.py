@@ -47,6 +47,7 @@ from pydrake.multibody.tree import (
     RevoluteJoint,
     RigidBody,
     SpatialInertia,
+    UnitInertia,
 )
 from pydrake.geometry import SceneGraph
 from pydrake.systems.analysis import Simulator
@@ -54,7 +55,7 @@ from pydrake.systems.framework import Context, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_tactile.config import SceneConfig, dump_config
-from drake_tactile.tasks import task_spec
+from drake_tactile.tasks import Distribution, task_spec
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models" / "sdf"
 """Where the SDF models live (``package://drake_tactile/...``)."""
@@ -117,6 +118,8 @@ class Scene:
     """Each pad's spring rest position (the PD target) [m]; reading s = q_pad - pad_rest."""
     pad_axes_G: np.ndarray
     """Unit pushing direction of each pad in the grasp frame G, rows (5, 3)."""
+    distribution: Distribution | None = None
+    """The task's moving mass distribution (:class:`~drake_tactile.tasks.Distribution`), or None."""
 
     @property
     def task(self) -> str:
@@ -206,8 +209,12 @@ def build_scene(builder: DiagramBuilder, config: SceneConfig | None = None) -> S
     for j in pad_joints:
         actuator = plant.GetJointActuatorByName(j.name(), gripper)
         actuator.set_controller_gains(PdControllerGains(p=config.pad_stiffness, d=config.pad_damping))
-    plant.Finalize()
     hinge = plant.GetJointByName(spec.hinge, obj) if spec.hinge is not None else None
+    if config.hinge_damping != -1.0:
+        if hinge is None:
+            raise ValueError(f"scene.hinge_damping: the {config.task} task's object has no hinge")
+        hinge.set_default_damping(config.hinge_damping)
+    plant.Finalize()
 
     rest = builder.AddNamedSystem(
         "pad_spring_rest", ConstantVectorSource(np.concatenate([pad_rest, np.zeros(len(PAD_NAMES))]))
@@ -229,6 +236,7 @@ def build_scene(builder: DiagramBuilder, config: SceneConfig | None = None) -> S
         ee_body=plant.GetBodyByName("lwr_link_7", arm),
         pad_rest=pad_rest,
         pad_axes_G=pad_axes_G,
+        distribution=spec.distribution,
     )
     return scene
 
@@ -252,20 +260,42 @@ def object_mass(scene: Scene, plant_context: Context) -> float:
 
 
 def set_object_mass(scene: Scene, plant_context: Context, mass: float) -> float:
-    """Sets the held object's total mass (the hidden context) in ``plant_context``.
+    """:func:`set_object_context` at shift 0 (the object's own distribution)."""
+    return set_object_context(scene, plant_context, mass, 0.0)
 
-    The only place a parameter changes during a trial. A dumbbell's mass is split equally
-    between its balls. Masses below ``scene.config.mass_floor`` are raised to it (a zero mass
-    is singular in Drake); each ball's rotational inertia scales with its mass.
-    Returns the total mass actually set. Negative or non-finite masses raise ``ValueError``.
+
+def set_object_context(scene: Scene, plant_context: Context, mass: float, shift: float = 0.0) -> float:
+    """Sets the held object's hidden context in ``plant_context``: its total mass and, for a
+    task whose mass distribution moves (``scene.distribution``), the weight's ``shift`` in
+    [0, 1] (:meth:`~drake_tactile.tasks.Distribution.inertia`: the held body's mass, centre of
+    mass and rotational inertia).
+
+    The only place a parameter changes during a trial. Otherwise a dumbbell's mass is split
+    equally between its balls and each ball's rotational inertia scales with its mass, and
+    ``shift`` must be 0. Masses below ``scene.config.mass_floor`` are raised to it (a zero mass
+    is singular in Drake). Returns the total mass actually set. A negative or non-finite mass
+    or a shift outside [0, 1] raises ``ValueError``.
     """
     mass = float(mass)
     if not np.isfinite(mass) or mass < 0.0:
         raise ValueError(f"object mass must be finite and >= 0, got {mass!r}")
-    per_body = max(mass, scene.config.mass_floor) / len(scene.object_bodies)
-    for body in scene.object_bodies:
-        body.SetMass(plant_context, per_body)
-    return per_body * len(scene.object_bodies)
+    mass = max(mass, scene.config.mass_floor)
+    dist = scene.distribution
+    if dist is None:
+        if shift != 0.0:
+            raise ValueError(f"the {scene.task} task's object has no moving mass distribution (shift {shift!r})")
+        per_body = mass / len(scene.object_bodies)
+        for body in scene.object_bodies:
+            body.SetMass(plant_context, per_body)
+        return per_body * len(scene.object_bodies)
+    shift = float(shift)
+    if not 0.0 <= shift <= 1.0:
+        raise ValueError(f"the weight's shift must be in [0, 1], got {shift!r}")
+    m, com, inertia = dist.inertia(mass, shift)
+    g = inertia / m
+    scene.object_bodies[0].SetSpatialInertiaInBodyFrame(
+        plant_context, SpatialInertia(m, com, UnitInertia(g[0, 0], g[1, 1], g[2, 2], g[0, 1], g[0, 2], g[1, 2])))
+    return m
 
 
 def place_object(scene: Scene, plant_context: Context) -> None:
@@ -309,7 +339,7 @@ def _settle_rig(config: SceneConfig):
 
 
 def settled_state(
-    config: SceneConfig, q_arm, mass: float, *, tol: float = 1e-6, gravity_W=None
+    config: SceneConfig, q_arm, mass: float, *, tol: float = 1e-6, gravity_W=None, shift: float = 0.0
 ) -> np.ndarray:
     """The plant state with the arm held still at ``q_arm`` and the pads, the object (and a
     dumbbell's swinging ball) come to rest under gravity at ``mass``.
@@ -321,10 +351,10 @@ def settled_state(
     """
     q_arm = np.asarray(q_arm, dtype=float)
     key = (dump_config(config), q_arm.tobytes(), float(mass), float(tol),
-           None if gravity_W is None else np.asarray(gravity_W, dtype=float).tobytes())
+           None if gravity_W is None else np.asarray(gravity_W, dtype=float).tobytes(), float(shift))
     x = _SETTLED.get(key)
     if x is None:
-        x = _settled_state(config, q_arm, mass, tol, gravity_W)
+        x = _settled_state(config, q_arm, mass, tol, gravity_W, shift)
         x.flags.writeable = False
         if len(_SETTLED) >= _SETTLED_MAX:
             _SETTLED.pop(next(iter(_SETTLED)))
@@ -338,25 +368,25 @@ _SETTLED_MAX = 512
 trial of a (strategy, trajectory) and every strategy on it starts from the same one."""
 
 
-def _settled_state(config: SceneConfig, q_arm, mass: float, tol: float, gravity_W) -> np.ndarray:
+def _settled_state(config: SceneConfig, q_arm, mass: float, tol: float, gravity_W, shift: float = 0.0) -> np.ndarray:
     scene, diagram, simulator = _settle_rig(config)
     plant = scene.plant
     default_gravity = plant.gravity_field().gravity_vector().copy()
     if gravity_W is not None:
         plant.mutable_gravity_field().set_gravity_vector(np.asarray(gravity_W, dtype=float))
     try:
-        return _settle(scene, diagram, simulator, config, q_arm, mass, tol)
+        return _settle(scene, diagram, simulator, config, q_arm, mass, tol, shift)
     finally:
         plant.mutable_gravity_field().set_gravity_vector(default_gravity)
 
 
-def _settle(scene, diagram, simulator, config, q_arm, mass, tol):
+def _settle(scene, diagram, simulator, config, q_arm, mass, tol, shift=0.0):
     plant = scene.plant
     context = simulator.get_mutable_context()
     diagram.SetDefaultContext(context)
     context.SetTime(0.0)
     plant_context = plant.GetMyMutableContextFromRoot(context)
-    set_object_mass(scene, plant_context, mass)
+    set_object_context(scene, plant_context, mass, shift)
     for joint, q in zip(scene.arm_joints, np.asarray(q_arm, dtype=float)):
         joint.set_angle(plant_context, q)
         joint.set_angular_rate(plant_context, 0.0)

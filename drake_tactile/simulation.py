@@ -31,14 +31,16 @@ def run_trial(
     *,
     chunk_steps: int = 1,
     on_chunk: Callable[[int], None] | None = None,
+    shift_fn: Callable[[int, float], float] | None = None,
 ) -> np.ndarray:
     """Advances ``simulator`` (its context already set to the trial's initial state at time
     t0, normally 0, e.g. by :meth:`Station.reset`) by ``n_steps`` control steps of the
     station's time step.
 
-    ``mass_fn`` is applied (:meth:`Station.set_object_mass`) before every chunk of
-    ``chunk_steps`` steps (the mass of the chunk's first step holds for the whole chunk;
-    use 1 for a per-step schedule). ``on_chunk(k)`` is called after each chunk with the
+    ``mass_fn`` is applied (:meth:`Station.set_object_context`, with ``shift_fn(k, t_k)``, the
+    moving weight's shift, if given) before every chunk of ``chunk_steps`` steps (the
+    context of the chunk's first step holds for the whole chunk; use 1 for a per-step
+    schedule). ``on_chunk(k)`` is called after each chunk with the
     number of steps done. Returns the mass actually set for each step (after the scene's
     mass floor), shape (n_steps,).
     """
@@ -51,6 +53,8 @@ def run_trial(
     t0 = context.get_time()
     masses = np.empty(n_steps)
     if mass_fn is None:
+        if shift_fn is not None:
+            raise ValueError("a shift schedule needs a mass schedule (mass_fn)")
         masses[:] = station.GetOutputPort("object.mass").Eval(station.system.GetMyContextFromRoot(context))[0]
         simulator.AdvanceTo(t0 + n_steps * dt)
         if on_chunk is not None:
@@ -58,7 +62,8 @@ def run_trial(
         return masses
     k = 0
     while k < n_steps:
-        m = station.set_object_mass(context, mass_fn(k, t0 + k * dt))
+        t = t0 + k * dt
+        m = station.set_object_context(context, mass_fn(k, t), 0.0 if shift_fn is None else shift_fn(k, t))
         n = min(chunk_steps, n_steps - k)
         masses[k:k + n] = m
         simulator.AdvanceTo(t0 + (k + n) * dt)

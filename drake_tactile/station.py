@@ -23,6 +23,7 @@ Ports (n = 3 arm joints; timing conventions in drake_tactile/sensing.py):
 ``arm.torque_applied``        3     ground truth: the torque applied during the step just completed
 ``plant.state``                      ground truth: the plant's full state [q; v]
 ``object.mass``                1     ground truth: the object's mass
+``object.shift``               1     ground truth: where its moving weight is, in [0, 1] (0 for an object without one)
 ``query_object``                     the scene graph's query port (visualisers)
 =============================  ====  ==========================================================
 
@@ -30,9 +31,9 @@ Ground truth goes to loggers, metrics and the oracle only.
 
 A trial starts with :meth:`Station.reset` (the station's part of the context to its
 defaults, the object's mass, pads and object settled in the hand of the still arm, the
-sensors latched there and their noise seeded); during a trial the mass changes only through
-:meth:`Station.set_object_mass` (between simulator steps: Drake lets no event change a
-parameter).
+sensors latched there and their noise seeded); during a trial the mass (and a moving
+weight's shift) changes only through :meth:`Station.set_object_context` (between simulator
+steps: Drake lets no event change a parameter).
 """
 
 from __future__ import annotations
@@ -45,13 +46,14 @@ from pydrake.systems.primitives import ConstantVectorSource, PassThrough
 
 from drake_tactile.config import SceneConfig, SensingConfig
 from drake_tactile.pid import hold_torque
-from drake_tactile.scene import Scene, build_scene, set_object_mass, settled_state
+from drake_tactile.scene import Scene, build_scene, set_object_context, settled_state
 from drake_tactile.sensing import SensingBlocks, SensingParams, add_sensing, pad_selector, resolve_sensing
 from drake_tactile.systems.external_force import ExternalForceOnBody
 
 INPUTS = ("arm.actuation", "object.external_force")
 OUTPUTS = ("arm.position_measured", "arm.velocity_measured", "arm.state_measured", "arm.acceleration_measured",
            "arm.sample", "arm.torque_measured", "tactile.s", "arm.torque_applied", "plant.state", "object.mass",
+           "object.shift",
            "query_object")
 
 
@@ -66,6 +68,7 @@ class Station:
     sensing: SensingParams
     blocks: SensingBlocks
     mass_source: ConstantVectorSource
+    shift_source: ConstantVectorSource
 
     @property
     def plant(self):
@@ -89,22 +92,30 @@ class Station:
         return self.scene.plant.GetMyMutableContextFromRoot(root_context)
 
     def set_object_mass(self, root_context: Context, mass: float) -> float:
-        """Sets the object's mass in the plant and on ``object.mass`` (the scene's floor and
-        split, :func:`~drake_tactile.scene.set_object_mass`); returns the mass set."""
-        m = set_object_mass(self.scene, self.plant_context(root_context), mass)
+        """:meth:`set_object_context` at shift 0."""
+        return self.set_object_context(root_context, mass, 0.0)
+
+    def set_object_context(self, root_context: Context, mass: float, shift: float = 0.0) -> float:
+        """Sets the object's mass (and a moving weight's shift) in the plant and on
+        ``object.mass`` / ``object.shift`` (the scene's floor and split,
+        :func:`~drake_tactile.scene.set_object_context`); returns the mass set."""
+        m = set_object_context(self.scene, self.plant_context(root_context), mass, shift)
         self.mass_source.get_mutable_source_value(
             self.mass_source.GetMyMutableContextFromRoot(root_context)).SetAtIndex(0, m)
+        if shift != 0.0 or self.scene.distribution is not None:
+            self.shift_source.get_mutable_source_value(
+                self.shift_source.GetMyMutableContextFromRoot(root_context)).SetAtIndex(0, float(shift))
         return m
 
-    def reset(self, root_context: Context, q0, mass: float, seed: int) -> np.ndarray:
+    def reset(self, root_context: Context, q0, mass: float, seed: int, shift: float = 0.0) -> np.ndarray:
         """Starts a trial (module docstring): the station's context to its defaults at the
         root's time, the object at ``mass``, the arm at rest at ``q0`` with pads and object
         settled, the sensors latched at that state with the holding torque and seeded from
         ``seed``. Returns the torque that holds the arm against gravity there."""
         self.system.SetDefaultContext(self.system.GetMyMutableContextFromRoot(root_context))
-        m = self.set_object_mass(root_context, mass)
+        m = self.set_object_context(root_context, mass, shift)
         plant_context = self.plant_context(root_context)
-        x = settled_state(self.scene.config, q0, m)
+        x = settled_state(self.scene.config, q0, m, shift=shift)
         self.scene.plant.SetPositionsAndVelocities(plant_context, x)
         tau_hold = hold_torque(self.scene, plant_context)
         self.blocks.reset(root_context, lambda s: s.GetMyMutableContextFromRoot(root_context), q0, tau_hold, seed)
@@ -136,6 +147,7 @@ def make_station(builder: DiagramBuilder, scene_config: SceneConfig | None = Non
         applied_torque=actuation.get_output_port(), pad_positions=pads.get_output_port(),
         pad_rest=scene.pad_rest)
     mass_source = inner.AddNamedSystem("true_mass", ConstantVectorSource([scene_config.initial_mass]))
+    shift_source = inner.AddNamedSystem("true_shift", ConstantVectorSource([0.0]))
 
     inner.ExportInput(actuation.get_input_port(), "arm.actuation")
     inner.ExportInput(push.force_port, "object.external_force")
@@ -144,11 +156,12 @@ def make_station(builder: DiagramBuilder, scene_config: SceneConfig | None = Non
     inner.ExportOutput(blocks.torque_latch.get_output_port(), "arm.torque_applied")
     inner.ExportOutput(plant.get_state_output_port(), "plant.state")
     inner.ExportOutput(mass_source.get_output_port(), "object.mass")
+    inner.ExportOutput(shift_source.get_output_port(), "object.shift")
     inner.ExportOutput(scene.scene_graph.get_query_output_port(), "query_object")
     system = inner.Build()
     system.set_name(name)
     builder.AddSystem(system)
-    return Station(system, scene, params, blocks, mass_source)
+    return Station(system, scene, params, blocks, mass_source, shift_source)
 
 
 __all__ = ["INPUTS", "OUTPUTS", "Station", "make_station"]

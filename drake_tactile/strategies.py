@@ -360,6 +360,8 @@ def add_oracle(builder, station, ctx):
     builder.Connect(ctx.desired, oracle.GetInputPort("x_desired"))
     builder.Connect(station.GetOutputPort("plant.state"), oracle.GetInputPort("plant_state"))
     builder.Connect(station.GetOutputPort("object.mass"), oracle.GetInputPort("mass"))
+    if oracle.HasInputPort("shift"):
+        builder.Connect(station.GetOutputPort("object.shift"), oracle.GetInputPort("shift"))
     return StrategyParts(oracle.GetOutputPort("tau"))
 
 

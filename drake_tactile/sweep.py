@@ -116,9 +116,10 @@ def data_requests(config: ExperimentConfig) -> list[tuple]:
             if kind in wanted:
                 sets.append((labelled, lc.excited_copies(kind)))
     if "direct" in wanted:
-        sets.append((list(lc.direct_masses), lc.excited_copies("direct")))
-    return [(config.task, float(m), float(tr), copies, cc)
-            for masses, copies in sets for m in masses for tr in config.training_trajectories]
+        sets.append((list(lc.direct_masses), lc.excited_copies("direct"), collection_configs(config, "direct")))
+    return [(config.task, float(m), float(tr), copies, kind_cc)
+            for masses, copies, *given in sets for kind_cc in [given[0] if given else cc] for m in masses
+            for tr in config.training_trajectories]
 
 
 # Worker-side task functions (top level, so Dask pickles them by reference).

@@ -18,11 +18,64 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable, Mapping
 
+import numpy as np
+
 from drake_tactile.config import TrajectoryConfig
 from drake_tactile.paths import HandPath, eight_path, line_path
 
-__all__ = ["TaskSpec", "register_task", "unregister_task", "task_spec", "task_names", "task_info", "check_task",
+__all__ = ["TaskSpec", "Distribution", "register_task", "unregister_task", "task_spec", "task_names", "task_info", "check_task",
            "TASKS"]
+
+
+@dataclass(frozen=True)
+class Distribution:
+    """An object whose mass distribution moves on its own schedule: a second hidden context
+    beside the mass, which the hand's path does not drive.
+
+    The held body is a solid sphere of radius ``shell_radius`` carrying ``1 - weight_fraction``
+    of the object's mass at its centre, and a weight (a solid sphere of radius
+    ``weight_radius``) carrying the rest at ``travel * shift`` along ``axis`` in the body's
+    frame, ``shift`` in [0, 1]. The weight is moved slowly by a mechanism inside the object:
+    its motion changes the body's inertial parameters (mass, centre of mass, rotational
+    inertia: :meth:`inertia`), like the paper's mass change, and its own acceleration's force
+    is not modelled. At test the shift follows ``schedule`` (of the trial's fraction of time,
+    0 -> 1); the torque and sensor maps learn at shift 0 (a ball: the single-mass model's
+    object); the direct maps' unlabelled contexts are recorded with the weight moving on the
+    same schedule (every centre of mass position, never labelled)."""
+
+    axis: tuple[float, float, float]
+    """The weight's line in the held body's frame (unit)."""
+    travel: float
+    """Its largest distance from the body's centre [m]."""
+    weight_fraction: float
+    """The weight's share of the object's mass."""
+    shell_radius: float
+    weight_radius: float
+    schedule: Callable
+    """``schedule(u)``: the shift at the fractions ``u`` in [0, 1] of a trial (an array)."""
+
+    def offset(self, shift: float) -> np.ndarray:
+        """The weight's centre in the held body's frame [m]."""
+        return self.travel * float(shift) * np.asarray(self.axis, dtype=float)
+
+    def inertia(self, mass: float, shift: float) -> tuple[float, np.ndarray, np.ndarray]:
+        """(mass, centre of mass, rotational inertia about the body's origin (3, 3)) of the held
+        body: the shell and the weight, each a solid sphere (2/5 m r^2), the weight shifted by
+        the parallel-axis theorem."""
+        m_w = self.weight_fraction * mass
+        m_s = mass - m_w
+        c = self.offset(shift)
+        inertia = (0.4 * m_s * self.shell_radius ** 2 + 0.4 * m_w * self.weight_radius ** 2) * np.eye(3) \
+            + m_w * (float(c @ c) * np.eye(3) - np.outer(c, c))
+        return mass, m_w * c / mass, inertia
+
+    def shifts(self, n: int) -> np.ndarray:
+        """The shift of each of ``n`` steps of a trial (the schedule at k / (n - 1))."""
+        u = np.arange(n) / max(n - 1, 1)
+        s = np.asarray(self.schedule(u), dtype=float)
+        if s.shape != (n,) or not np.all((s >= 0) & (s <= 1)):
+            raise ValueError("a distribution's schedule must give a shift in [0, 1] for every step")
+        return s
 
 
 @dataclass(frozen=True)
@@ -65,6 +118,8 @@ class TaskSpec:
     hold after it) besides the whole trial, in its tables and figures."""
     hand_plane: tuple[int, int] = (1, 2)
     """The world axes of the plane its hand-path figure is drawn in."""
+    distribution: Distribution | None = None
+    """How the object's mass distribution moves on its own (None: it does not)."""
     figures: Mapping[str, tuple[str, str]] = field(default_factory=lambda: {
         "mass_dynamics": ("mass_from_dynamics.png", "Mass inferred from joint torques"),
         "mass_tactile": ("mass_from_tactile.png", "Mass inferred from tactile sensors"),
@@ -76,6 +131,7 @@ class TaskSpec:
         (``task_info``): so that they are drawn from saved results alone."""
         return {"summary": self.summary, "tail_scored": self.tail_scored, "hand_plane": list(self.hand_plane),
                 "hinge": self.hinge is not None, "trajectory_kind": self.label(1.0).split()[0],
+                "distribution": self.distribution is not None,
                 "figures": {k: list(v) for k, v in self.figures.items()}}
 
 
@@ -167,6 +223,37 @@ register_task(TaskSpec(
                                "Mass inference while the dumbbell swings (paper Fig. 12), dynamics"),
              "mass_tactile": ("fig12_mass_tactile.png", "Mass inference while the dumbbell swings, tactile"),
              "hand_paths": ("fig13_hand_paths.png", "Swinging the dumbbell (paper Fig. 13); mass 0 -> 0.06")},
+))
+
+register_task(TaskSpec(
+    name="slider",
+    summary="a ball whose weight slides out along a rod on its own schedule, the hand on the figure-8 "
+            "(beyond the paper: the mass distribution moves)",
+    object_sdf="slider.sdf",
+    object_bodies=("carrier",),
+    path=lambda name, c: eight_path(name, c, c.ball_hold_steps, task="slider"),
+    trajectories=lambda c: list(c.ball_sizes),
+    validation=(0.925,),
+    aliases={"small": 0.9, "medium": 0.95, "big": 1.0},
+    positive_names=True,
+    name_meaning="size scale of the big eight",
+    label=lambda name: f"eight x{float(name):g}",
+    # The dumbbell's object (two equal halves of 0.06 on a 0.12 bar) with its second half
+    # sliding instead of swinging; its total mass held (the single-mass model's context
+    # does not change), only where its mass is moves: from the centre (a ball) to the rod's
+    # end, linearly over the trial. The path, gains and excited copies are the ball task's
+    # (the same eight and arm; chosen on the ball's validation eight).
+    schedule=(0.06, 0.06),
+    m2=0.06,
+    feedback_fraction=0.01,
+    excited_copies={"torque": 2, "sensor": 2, "direct": 1, "direct_structured": 0},
+    tail_scored=True,
+    hand_plane=(1, 2),
+    distribution=Distribution(axis=(1.0, 0.0, 0.0), travel=0.12, weight_fraction=0.5, shell_radius=0.03,
+                              weight_radius=0.015, schedule=lambda u: np.asarray(u, dtype=float)),
+    figures={"mass_dynamics": ("mass_from_dynamics.png", "Mass inferred from joint torques while the weight slides"),
+             "mass_tactile": ("mass_from_tactile.png", "Mass inferred from tactile sensors while the weight slides"),
+             "hand_paths": ("hand_paths.png", "Following the eight while the weight slides out; mass 0.06")},
 ))
 
 TASKS = task_names()

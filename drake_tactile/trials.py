@@ -33,6 +33,7 @@ from drake_tactile.simulation import run_trial
 from drake_tactile.rig import Rig, build_rig, reset_rig
 from drake_tactile.strategies import REGISTRY, Models
 from drake_tactile.systems.oracle import OracleFeedforward
+from drake_tactile.tasks import task_spec
 from drake_tactile.trajectories import arm_kinematics, joint_trajectory, trajectory_label
 
 __all__ = ["TrialFailure", "trial_seed", "mass_schedule", "run_test_trial", "run_guarded_trial", "object_lost",
@@ -56,6 +57,13 @@ def mass_schedule(config: ExperimentConfig, n_steps: int) -> np.ndarray:
     return m
 
 
+def shift_schedule(config: ExperimentConfig, n_steps: int) -> np.ndarray | None:
+    """Where the moving weight of a task whose mass distribution moves is during every control
+    step of a test trial (its ``Distribution.schedule``); None for the other tasks."""
+    dist = task_spec(config.task).distribution
+    return None if dist is None else dist.shifts(n_steps)
+
+
 class TrialFailure(RuntimeError):
     """A trial that cannot be scored (e.g. the object is not in the grasp)."""
 
@@ -73,17 +81,20 @@ def run_test_trial(config: ExperimentConfig, models: Models, strategy: str, traj
     jt = rig.jt if rig is not None else joint_trajectory(config.task, trajectory, config.trajectory)
     n_steps = jt.n_steps if config.test_steps <= 0 else min(jt.n_steps, config.test_steps)
     masses = mass_schedule(config, jt.n_steps)[:n_steps]
+    shifts = shift_schedule(config, jt.n_steps)
+    shifts = None if shifts is None else shifts[:n_steps]
     if rig is None:
         rig = build_rig(strategy, config, jt, models)
-    reset_rig(rig, config, masses[0], trial_seed(config, trial))
+    reset_rig(rig, config, masses[0], trial_seed(config, trial), 0.0 if shifts is None else shifts[0])
     offset = float(np.linalg.norm(rig.scene.object_displacement(rig.station.plant_context(rig.simulator.get_context()))))
     if not offset < config.control.object_loss_m:
         raise TrialFailure(f"object not held after settling: {offset * 1e3:.1f} mm from the grasp centre "
                            f"(bound {config.control.object_loss_m * 1e3:.1f} mm; mass {masses[0]:g})")
     t0 = time.perf_counter()
-    run_trial(rig.simulator, rig.station, n_steps, lambda k, t: masses[k])
+    run_trial(rig.simulator, rig.station, n_steps, lambda k, t: masses[k],
+              shift_fn=None if shifts is None else (lambda k, t: shifts[k]))
     wall = time.perf_counter() - t0
-    return _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall)
+    return _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall, shifts)
 
 
 FIRST_UPDATE = 1
@@ -92,7 +103,7 @@ the filter skips t = 0, its first update (at t_1) is logged at t_2; ``m_hat[0]``
 prior (drake_tactile.metrics documents the alignment)."""
 
 
-def _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall):
+def _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall, shifts=None):
     context = rig.simulator.get_context()
     logs = {k: lg.FindLog(context) for k, lg in rig.loggers.items()}
     # Logged at t_0 ... t_n: sample k+1 is the state after step k. Tracking uses t_1..t_n.
@@ -105,7 +116,7 @@ def _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall):
     x_d = rig.x_desired[:n_steps]  # the desired source's output at t_k (no logger needed)
     x_all = logs["state"].data().T[:n_steps]
     oracle = _oracle(config.scene)
-    tau_or = oracle.torques(x_d, x_all, masses[:n_steps])  # = [oracle.torque(...) for each k], batched
+    tau_or = oracle.torques(x_d, x_all, masses[:n_steps], shifts)  # = [oracle.torque(...) for each k], batched
     t = np.arange(1, n_steps + 1) * config.scene.time_step
     m_hat = None
     if REGISTRY[strategy].estimates_mass:
@@ -134,6 +145,8 @@ def _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall):
     traces["object_offset"] = state[:, [j.position_start() for j in rig.scene.mount_joints]]
     if rig.scene.hinge is not None:
         traces["hinge"] = state[:, rig.scene.hinge.position_start()]
+    if shifts is not None:
+        traces["shift"] = shifts
     for name in rig.parts.logs:  # a strategy's own signals, aligned as the state: t_1 .. t_n
         traces[name] = logs[name].data().T[1:n_steps + 1]
     if m_hat is not None:

@@ -69,7 +69,7 @@ def _main(argv) -> int:
         # Generalisation: PID data on the test trajectories the map was not trained on.
         out["direct_nmse_untrained_trajectories"] = {}
         for tr in [t for t in cfg.test_trajectories if t not in cfg.training_trajectories]:
-            ds = load_dataset(cfg.task, masses, [tr], collection_configs(cfg), progress=False)
+            ds = load_dataset(cfg.task, masses, [tr], collection_configs(cfg, "direct"), progress=False)
             X = np.vstack([ds.xs(i) for i in range(len(masses))])
             Y = np.vstack([c["tau"] for c in ds.contexts])
             err = nmse(Y, models.direct.predict(X)).tolist()

@@ -25,7 +25,8 @@ class SceneConfig:
     """
     RULES: ClassVar[dict] = {
         "pad_stiffness": POSITIVE, "pad_damping": NONNEGATIVE,
-        "finger_preload": POSITIVE, "initial_mass": MASS, "mass_floor": POSITIVE, "settle_time": POSITIVE}
+        "finger_preload": POSITIVE, "initial_mass": MASS, "mass_floor": POSITIVE, "settle_time": POSITIVE,
+        "hinge_damping": Rule(low=0.0, high=10.0, sentinel=-1.0)}
     """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
 
 
@@ -56,6 +57,9 @@ class SceneConfig:
     raised to it (in ``scene.set_object_mass``, the only place a mass changes)."""
     settle_time: float = 0.3
     """Longest simulated time [s] the settle routine runs to bring pads and object to rest."""
+    hinge_damping: float = -1.0
+    """The damping [N m s/rad] of the object's passive hinge (a task whose object swings);
+    -1: the SDF's (dumbbell 1e-4)."""
 
     @property
     def time_step(self) -> float:

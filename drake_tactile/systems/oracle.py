@@ -16,7 +16,8 @@ tau = ID(q, v, vdot) - tau_gravity_and_force_elements + D v  (arm rows), where
 ``CalcInverseDynamics`` excludes gravity/force elements and joint damping (added here).
 
 Ports: inputs ``x_desired`` (9: q_d, v_d, a_d of the 3 arm joints), ``plant_state`` (the
-plant's full state [q; v]), ``mass`` (1, the true object mass); output ``tau`` (3).
+plant's full state [q; v]), ``mass`` (1, the true object mass) and, for an object whose mass
+distribution moves, ``shift`` (1, where its weight is); output ``tau`` (3).
 """
 
 from dataclasses import dataclass
@@ -27,15 +28,16 @@ from pydrake.multibody.tree import MultibodyForces
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem, ValueProducer
 
 from drake_tactile.config import SceneConfig
-from drake_tactile.scene import build_scene, set_object_mass
+from drake_tactile.scene import build_scene, set_object_context
 
 
 @dataclass
 class _Scratch:
-    """A plant context to compute in, and the object mass last set in it."""
+    """A plant context to compute in, and the object mass (and shift) last set in it."""
 
     plant_context: object
     mass: float | None = None
+    shift: float = 0.0
 
 
 class OracleFeedforward(LeafSystem):
@@ -59,6 +61,7 @@ class OracleFeedforward(LeafSystem):
         self._x_port = self.DeclareVectorInputPort("x_desired", 9)
         self._state_port = self.DeclareVectorInputPort("plant_state", nq + nv)
         self._mass_port = self.DeclareVectorInputPort("mass", 1)
+        self._shift_port = None if self._scene.distribution is None else self.DeclareVectorInputPort("shift", 1)
         # Each context of this system has its own scratch plant context (a cache entry with
         # no prerequisites: allocated with the context, cloned with it, never recomputed),
         # as Drake's own inverse-dynamics system keeps its plant context.
@@ -71,30 +74,32 @@ class OracleFeedforward(LeafSystem):
             "tau",
             BasicVector(3),
             self._calc_tau,
-            prerequisites_of_calc={self._x_port.ticket(), self._state_port.ticket(), self._mass_port.ticket()},
+            prerequisites_of_calc={self._x_port.ticket(), self._state_port.ticket(), self._mass_port.ticket()}
+            | (set() if self._shift_port is None else {self._shift_port.ticket()}),
         )
 
     def _calc_tau(self, context, output):
         scratch = self._scratch.get_mutable_cache_entry_value(context).GetMutableValueOrThrow()
+        shift = 0.0 if self._shift_port is None else float(self._shift_port.Eval(context)[0])
         output.SetFromVector(self._torque(scratch, self._x_port.Eval(context), self._state_port.Eval(context),
-                                          float(self._mass_port.Eval(context)[0])))
+                                          float(self._mass_port.Eval(context)[0]), shift))
 
-    def torque(self, x_desired, plant_state, mass: float) -> np.ndarray:
+    def torque(self, x_desired, plant_state, mass: float, shift: float = 0.0) -> np.ndarray:
         """The oracle torque (module docstring) without going through ports (on this
         object's own scratch plant context)."""
         scratch = getattr(self, "_own", None)
         if scratch is None:
             scratch = self._own = _Scratch(self._ctx)
-        return self._torque(scratch, x_desired, plant_state, mass)
+        return self._torque(scratch, x_desired, plant_state, mass, shift)
 
-    def _torque(self, scratch, x_desired, plant_state, mass: float) -> np.ndarray:
+    def _torque(self, scratch, x_desired, plant_state, mass: float, shift: float = 0.0) -> np.ndarray:
         plant, ctx = self._plant, scratch.plant_context
         xd = np.asarray(x_desired, dtype=float)
         x = self._x
         x[:] = plant_state
-        if mass != scratch.mass:
-            set_object_mass(self._scene, ctx, mass)
-            scratch.mass = mass
+        if mass != scratch.mass or shift != scratch.shift:
+            set_object_context(self._scene, ctx, mass, shift)
+            scratch.mass, scratch.shift = mass, shift
         x[self._arm_q] = xd[0:3]
         x[self._arm_v_in_state] = xd[3:6]
         plant.SetPositionsAndVelocities(ctx, x)
@@ -113,7 +118,7 @@ class OracleFeedforward(LeafSystem):
             tau = tau + a_h * (tau_1 - tau)
         return tau[self._arm_v] + self._arm_damping * xd[3:6]
 
-    def torques(self, x_desired, plant_states, masses) -> np.ndarray:
+    def torques(self, x_desired, plant_states, masses, shifts=None) -> np.ndarray:
         """:meth:`torque` for many samples at once (rows), the same numbers bit for bit: the
         arm's desired (q, v) and vdot are written into all rows with array operations, so
         each step only sets the mass, the state and runs the two Drake calls (e.g. the
@@ -137,9 +142,18 @@ class OracleFeedforward(LeafSystem):
             raise ValueError(f"object masses must be finite and >= 0, got {masses}")
         # set_object_mass's arithmetic (floor, equal split), its checks done above at once.
         bodies, floor = self._scene.object_bodies, self._scene.config.mass_floor
+        if shifts is not None:
+            shifts = np.asarray(shifts, dtype=float)
+            if shifts.shape != masses.shape:
+                raise ValueError("shifts need one row for every mass")
         for k in range(n):
             mass = float(masses[k])
-            if mass != scratch.mass:
+            if shifts is not None:
+                shift = float(shifts[k])
+                if mass != scratch.mass or shift != scratch.shift:
+                    set_object_context(self._scene, ctx, mass, shift)
+                    scratch.mass, scratch.shift = mass, shift
+            elif mass != scratch.mass:
                 per_body = max(mass, floor) / len(bodies)
                 for body in bodies:
                     body.SetMass(ctx, per_body)
