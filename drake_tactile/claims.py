@@ -75,6 +75,12 @@ THRESHOLDS: dict[str, Threshold] = {
         1.0, "",
         "C5: the direct map's last-2000-step hand RMSE over the dynamics pathway's, on every line; below "
         "1 = 'tracking was better with the direct mapping'."),
+    "distribution_failure_ratio": Threshold(
+        3.0, "",
+        "C7: a single-mass pathway (dynamics, tactile, fused) 'fails' where the mass distribution moves when "
+        "its hand RMSE over the last 2000 steps is at least this many times the touch map's on the same path "
+        "(C3's wrong-mass ratio: an error the estimate does not remove); the touch map and the 10-parameter "
+        "estimate 'track' within tracks_rmse_m."),
     "push_ratio": Threshold(
         0.5, "",
         "C6: the direct map's hand RMSE during the push over the oracle's in the same run. The oracle "
@@ -98,6 +104,9 @@ class Claim:
     strategy: str = "direct"
     """The direct map a claim about "the direct mapping" is checked on (C5, C6): the paper's
     ``direct``, or the structured ``direct_structured`` (the same claim asked of our map)."""
+    requires: str | None = None
+    """A flag of the task's ``task_info`` the claim needs (``distribution``: a task whose mass
+    distribution moves on its own); None: none."""
 
 
 CLAIMS = (
@@ -134,6 +143,16 @@ CLAIMS = (
     Claim("C6s", None,
           "C6 asked of the structured direct map (ours, beyond the paper).", "Sec. 8 (our map)",
           "the structured direct map copes with external forces", strategy="direct_structured"),
+    Claim("C7", None,
+          "The inference of mass based on a single hidden variable failed if more variables varied [...] the sensor "
+          "values contain the relevant effects of an unknown varying context, [e.g.] a change in mass distribution "
+          "(asked of a task whose mass distribution moves on its own: beyond the paper's tasks).",
+          "Secs. 4, 5 (a task of ours)", "single-mass inference fails where the mass distribution moves; touch copes",
+          requires="distribution"),
+    Claim("C7s", None,
+          "C7 asked of the structured direct map (ours, beyond the paper).", "Secs. 4, 5 (our map)",
+          "single-mass inference fails where the mass distribution moves; the structured direct map copes",
+          strategy="direct_structured", requires="distribution"),
 )
 
 
@@ -376,7 +395,36 @@ def _c6(claim, metrics, trials_all):
                   {"pushes": measured}, names)
 
 
-_EVALUATORS = {"C1": _c1, "C2": _c2, "C3": _c3, "C4": _c4, "C5": _c5, "C5s": _c5}
+SINGLE_MASS = ("dynamics", "tactile", "fused")
+"""The pathways that infer one hidden mass (C7)."""
+
+
+def _c7(claim, metrics, trials):
+    names = ("distribution_failure_ratio", "tracks_rmse_m")
+    ratio = THRESHOLDS["distribution_failure_ratio"].value
+    tracks = THRESHOLDS["tracks_rmse_m"].value
+    trajs = _trajectories(trials)
+    touch = claim.strategy
+    last = {s: _mean_per_traj(trials, s, "ee_tracking_rmse_last2000_m") for s in (*SINGLE_MASS, touch, "inertial")}
+    measured = {f"{s}_last2000_rmse_m": v for s, v in last.items()}
+    lacking = [s for s, d in last.items() if not trajs or any(tr not in d for tr in trajs)]
+    if lacking:
+        return _entry(claim, NOT_MEASURED, f"lacks {', '.join(lacking)} on every eight", measured, names)
+    ratios = {s: {tr: last[s][tr] / last[touch][tr] if last[touch][tr] > 0 else None for tr in trajs}
+              for s in SINGLE_MASS}
+    measured[f"single_mass_over_{touch}"] = ratios
+    problems = [f"{touch} {last[touch][tr] * 1e3:.2f} mm on {tr}" for tr in trajs if last[touch][tr] > tracks]
+    problems += [f"inertial {last['inertial'][tr] * 1e3:.2f} mm on {tr}" for tr in trajs if last["inertial"][tr] > tracks]
+    problems += [f"{s} only {ratios[s][tr]:.2f}x {touch} on {tr}" for s in SINGLE_MASS for tr in trajs
+                 if ratios[s][tr] is None or ratios[s][tr] < ratio]
+    if problems:
+        return _entry(claim, FAIL, "over the last 2000 steps: " + "; ".join(problems), measured, names)
+    low = min(ratios[s][tr] for s in SINGLE_MASS for tr in trajs)
+    return _entry(claim, PASS, f"over the last 2000 steps every single-mass pathway tracks {low:.1f}x worse than "
+                  f"{touch} or more, which tracks within {tracks * 1e3:g} mm as inertial does", measured, names)
+
+
+_EVALUATORS = {"C1": _c1, "C2": _c2, "C3": _c3, "C4": _c4, "C5": _c5, "C5s": _c5, "C7": _c7, "C7s": _c7}
 
 
 def evaluate_claims(metrics: dict) -> dict:
@@ -388,9 +436,12 @@ def evaluate_claims(metrics: dict) -> dict:
     task = metrics["task"]
     undisturbed = _undisturbed(metrics)
     entries = []
+    info = metrics.get("task_info") or {}
     for claim in CLAIMS:
         if claim.task is not None and claim.task != task:
             entries.append(_entry(claim, NOT_APPLICABLE, f"a claim about the {claim.task} task"))
+        elif claim.requires is not None and not info.get(claim.requires):
+            entries.append(_entry(claim, NOT_APPLICABLE, f"a claim about a task with a moving {claim.requires}"))
         elif claim.id in ("C6", "C6s"):
             entries.append(_c6(claim, metrics, metrics["trials"]))
         else:
