@@ -226,12 +226,12 @@ register_task(TaskSpec(
 ))
 
 register_task(TaskSpec(
-    name="slider",
+    name="sliding_weight",
     summary="a ball whose weight slides out along a rod on its own schedule, the hand on the figure-8 "
             "(beyond the paper: the mass distribution moves)",
-    object_sdf="slider.sdf",
+    object_sdf="sliding_weight.sdf",
     object_bodies=("carrier",),
-    path=lambda name, c: eight_path(name, c, c.ball_hold_steps, task="slider"),
+    path=lambda name, c: eight_path(name, c, c.ball_hold_steps, task="sliding_weight"),
     trajectories=lambda c: list(c.ball_sizes),
     validation=(0.925,),
     aliases={"small": 0.9, "medium": 0.95, "big": 1.0},
