@@ -82,3 +82,67 @@ def test_the_paper_tasks_specs():
         task_spec("cube")
     with pytest.raises(ValueError, match="registered already"):
         register_task(ball)
+
+
+# ----------------------------------------------------------------------------- the moving-distribution task
+
+MOVING = "sliding_weight"
+
+
+def test_the_moving_weights_inertia_is_drakes_own_composition_along_the_schedule():
+    # The held body's parameters as set_object_context leaves them in the plant's context,
+    # against Drake's own spatial-inertia algebra: a solid sphere for the shell at the body's
+    # origin plus a solid sphere for the weight, shifted from its centre to the origin; and
+    # the plant's centre of mass of the object against the weight's place on the rod.
+    import numpy as np
+    from pydrake.multibody.tree import SpatialInertia
+    from pydrake.systems.framework import DiagramBuilder
+
+    from drake_tactile.config import SceneConfig
+    from drake_tactile.scene import build_scene, set_object_context
+    from drake_tactile.trials import shift_schedule
+    from drake_tactile.config import ExperimentConfig
+
+    spec = task_spec(MOVING)
+    dist = spec.distribution
+    scene = build_scene(DiagramBuilder(), SceneConfig(task=MOVING))
+    plant, body = scene.plant, scene.object_bodies[0]
+    ctx = plant.CreateDefaultContext()
+    # the SDF's own inertia is the object at shift 0 with its default mass
+    m0 = body.default_mass()
+    _, c0, i0 = dist.inertia(m0, 0.0)
+    np.testing.assert_allclose(body.default_rotational_inertia().CopyToFullMatrix3(), i0, rtol=1e-12)
+    assert np.all(c0 == 0.0) and m0 == spec.m2
+    shifts = shift_schedule(ExperimentConfig(task=MOVING), 5000)
+    assert shifts[0] == 0.0 and shifts[-1] == 1.0 and np.all(np.diff(shifts) > 0)
+    mass = spec.schedule[0]
+    for shift in shifts[::1250]:
+        set_object_context(scene, ctx, mass, shift)
+        got = body.CalcSpatialInertiaInBodyFrame(ctx)
+        m_w = dist.weight_fraction * mass
+        c = dist.travel * shift * np.asarray(dist.axis)
+        want = SpatialInertia.SolidSphereWithMass(mass - m_w, dist.shell_radius)
+        want += SpatialInertia.SolidSphereWithMass(m_w, dist.weight_radius).Shift(-c)
+        assert got.get_mass() == pytest.approx(want.get_mass(), rel=1e-12)
+        np.testing.assert_allclose(got.get_com(), want.get_com(), atol=1e-15)
+        np.testing.assert_allclose(got.CalcRotationalInertia().CopyToFullMatrix3(),
+                                   want.CalcRotationalInertia().CopyToFullMatrix3(), rtol=1e-10, atol=1e-18)
+        # the plant's centre of mass of the object's model instance, in the world
+        X_WB = body.EvalPoseInWorld(ctx)
+        p = plant.CalcCenterOfMassPositionInWorld(ctx, [scene.object])
+        np.testing.assert_allclose(p, X_WB.multiply(m_w * c / mass), atol=1e-12)
+
+
+def test_the_moving_task_is_named_only_by_its_taskspec_its_sdf_and_its_tests():
+    # Everything else reads the TaskSpec (its Distribution): no code, tool, benchmark or model
+    # file but the task's own names it.
+    import re
+
+    pattern = re.compile(rf"\b{MOVING}\b")
+    allowed = {REPO / "drake_tactile" / "tasks.py", REPO / "models" / "sdf" / f"{MOVING}.sdf"}
+    files = [p for folder in ("drake_tactile", "experiments", "benchmarks", "models")
+             for p in (REPO / folder).rglob("*") if p.is_file() and p.suffix in (".py", ".sdf", ".xml", ".yaml")]
+    naming = sorted(str(p.relative_to(REPO)) for p in files if pattern.search(p.read_text()) and p not in allowed)
+    assert not naming, naming
+    assert all(pattern.search(p.read_text()) for p in allowed)
+    assert task_spec(MOVING).object_sdf == f"{MOVING}.sdf"
