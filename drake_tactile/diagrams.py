@@ -1,10 +1,15 @@
 """Graphviz exports of each strategy's test diagram, for review.
 
-Always writes ``<task>_<strategy>.dot`` (Drake's ``GetGraphvizString``); renders
-``.svg`` with Graphviz's ``dot`` binary when it is installed (a system package, e.g.
-``apt-get install graphviz``), and otherwise says so once, in one line.
+Always writes ``<task>_<strategy>.dot`` (Drake's ``GetGraphvizString`` with its system ids,
+which count the systems a process has made, renumbered in order of appearance: the same
+diagram gives the same file in any process); renders ``.svg`` with Graphviz's ``dot``
+binary when it is installed (a system package, e.g. ``apt-get install graphviz``), and
+otherwise says so once, in one line. The repository's ``diagrams/`` holds every registered
+strategy's of every task (``run_diagram.py --export-diagrams``; tests/test_end_to_end.py
+compares them with a run's).
 """
 
+import re
 import shutil
 import subprocess
 import sys
@@ -31,11 +36,21 @@ def render_svg(dot_path: Path) -> Path | None:
     return svg
 
 
+_ID = re.compile(r"(digraph _|cluster|\bs)(\d+)")
+
+
+def canonical_dot(text: str) -> str:
+    """Graphviz text with its system ids renumbered 1, 2, ... in order of first appearance."""
+    ids: dict[str, str] = {}
+    return _ID.sub(lambda m: m.group(1) + ids.setdefault(m.group(2), str(len(ids) + 1)), text)
+
+
 def write_diagram(diagram, path: Path, max_depth: int = 1) -> list[Path]:
-    """Writes ``path`` (.dot) and, where possible, its .svg; returns the files written."""
+    """Writes ``path`` (.dot, :func:`canonical_dot`) and, where possible, its .svg; returns
+    the files written."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(diagram.GetGraphvizString(max_depth=max_depth))
+    path.write_text(canonical_dot(diagram.GetGraphvizString(max_depth=max_depth)))
     svg = render_svg(path)
     return [path] + ([svg] if svg else [])
 

@@ -46,6 +46,8 @@ def resolve(config: ExperimentConfig) -> ExperimentConfig:
         raise ConfigError(f"learning.m2: must be above learning.m1 = {c.learning.m1:g}, got {c.learning.m2:g}")
     if c.control.feedback_fraction == -1:
         c.control.feedback_fraction = spec.feedback_fraction
+    if c.control.kalman.m0 == -1:
+        c.control.kalman.m0 = spec.prior_mass
     for kind, hz in INPUT_FILTER_HZ[c.sensing.model].items():
         if getattr(c.learning, f"{kind}_input_filter_hz") == -1:
             setattr(c.learning, f"{kind}_input_filter_hz", hz)

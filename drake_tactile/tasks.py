@@ -120,6 +120,9 @@ class TaskSpec:
     """The world axes of the plane its hand-path figure is drawn in."""
     distribution: Distribution | None = None
     """How the object's mass distribution moves on its own (None: it does not)."""
+    prior_mass: float = 0.0175
+    """The estimators' prior mass (``control.kalman.m0``'s default): for the paper's tasks the
+    middle of the ball's labelled masses."""
     figures: Mapping[str, tuple[str, str]] = field(default_factory=lambda: {
         "mass_dynamics": ("mass_from_dynamics.png", "Mass inferred from joint torques"),
         "mass_tactile": ("mass_from_tactile.png", "Mass inferred from tactile sensors"),
@@ -245,6 +248,11 @@ register_task(TaskSpec(
     # (the same eight and arm; chosen on the ball's validation eight).
     schedule=(0.06, 0.06),
     m2=0.06,
+    # Every estimator starts from the object it starts as: the ball of the labelled mass m2
+    # (the single-mass model's own object); only where its mass is then moves. (From the
+    # paper's tasks' 0.0175 the inertial EKF diverges here, on the validation eight as on the
+    # test ones: a 3.4x too light start, as a 0.06 ball on the ball's eight shows too.)
+    prior_mass=0.06,
     feedback_fraction=0.01,
     excited_copies={"torque": 2, "sensor": 2, "direct": 1, "direct_structured": 0},
     tail_scored=True,

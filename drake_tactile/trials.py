@@ -61,7 +61,7 @@ def shift_schedule(config: ExperimentConfig, n_steps: int) -> np.ndarray | None:
     """Where the moving weight of a task whose mass distribution moves is during every control
     step of a test trial (its ``Distribution.schedule``); None for the other tasks."""
     dist = task_spec(config.task).distribution
-    return None if dist is None else dist.shifts(n_steps)
+    return None if dist is None else config.schedule.shift_scale * dist.shifts(n_steps)
 
 
 class TrialFailure(RuntimeError):

@@ -63,7 +63,8 @@ def _claim(metrics, cid):
 def test_ball_passing_run():
     v = _verdicts(_ball())
     assert v == {"C1": "pass", "C2": "pass", "C3": "pass", "C4": "not applicable", "C5": "not applicable",
-                 "C6": "not measured", "C5s": "not applicable", "C6s": "not measured"}
+                 "C6": "not measured", "C5s": "not applicable", "C6s": "not measured", "C7": "not applicable",
+                 "C7s": "not applicable"}
 
 
 def test_c1_fails_on_one_inaccurate_trial_and_needs_both_pathways():
@@ -95,7 +96,8 @@ def test_c3_tracking_pid_and_wrong_mass():
 def test_dumbbell_passing_run():
     v = _verdicts(_dumbbell())
     assert v == {"C1": "not applicable", "C2": "not applicable", "C3": "not applicable", "C4": "pass",
-                 "C5": "pass", "C6": "not measured", "C5s": "not measured", "C6s": "not measured"}
+                 "C5": "pass", "C6": "not measured", "C5s": "not measured", "C6s": "not measured",
+                 "C7": "not applicable", "C7s": "not applicable"}
 
 
 def test_c4_late_failure():
@@ -157,7 +159,7 @@ def test_thresholds_are_documented_and_used():
     for name, t in THRESHOLDS.items():
         assert t.rationale and t.value > 0, name
     used = set()
-    for metrics in (_ball(), _dumbbell(), _pushed(_dumbbell(), 2e-4, 1e-3)):
+    for metrics in (_ball(), _dumbbell(), _pushed(_dumbbell(), 2e-4, 1e-3), _moving()):
         for e in evaluate_claims(metrics)["claims"]:
             assert e["verdict"] in VERDICTS
             used |= set(e["thresholds"])
@@ -261,3 +263,31 @@ def test_c6_from_push_sweep_cells():
     assert _verdicts(run)["C5"] == _verdicts(_dumbbell())["C5"]
     with pytest.raises(ValueError, match="task 'ball'"):
         with_pushes(_dumbbell(), [cell(0, [0, 0, -0.3], 1e-4, 1e-3, task="ball")])
+
+
+def _moving(single=(2e-3, 1.5e-3, 1.3e-3), structured=4e-4, direct=5e-4, inertial=1e-4):
+    """A task whose mass distribution moves (task_info flag): last-2000 hand RMSE per strategy."""
+    trials = []
+    for tr in BALL:
+        for s, v in zip(("dynamics", "tactile", "fused"), single):
+            trials.append(_trial(s, tr, ee_tracking_rmse_last2000_m=v))
+        trials.append(_trial("direct_structured", tr, ee_tracking_rmse_last2000_m=structured))
+        trials.append(_trial("direct", tr, ee_tracking_rmse_last2000_m=direct))
+        trials.append(_trial("inertial", tr, ee_tracking_rmse_last2000_m=inertial))
+    return {"task": "a_moving_one", "task_info": {"distribution": True}, "trials": trials}
+
+
+def test_c7_single_mass_inference_fails_by_the_ratio_where_touch_and_inertial_track():
+    v = _verdicts(_moving())
+    assert (v["C7"], v["C7s"]) == ("fail", "pass")  # fused is 1.3 / 0.5 = 2.6x direct, 3.25x the structured map
+    e = _claim(_moving(), "C7s")
+    assert e["measured"]["single_mass_over_direct_structured"]["fused"]["0.95"] == pytest.approx(1.3e-3 / 4e-4)
+    assert "fused only 2.60x direct" in _claim(_moving(), "C7")["reason"]
+    # the touch map beyond the tracking bound, or inertial: fails however the ratios are
+    assert _verdicts(_moving(single=(9e-3, 9e-3, 9e-3), structured=1.2e-3))["C7s"] == "fail"
+    assert _verdicts(_moving(inertial=2e-3))["C7s"] == "fail"
+    # the paper's tasks: not applicable
+    assert _verdicts(_ball())["C7"] == "not applicable"
+    lacking = _moving()
+    lacking["trials"] = [r for r in lacking["trials"] if r["strategy"] != "inertial"]
+    assert _verdicts(lacking)["C7s"] == "not measured"

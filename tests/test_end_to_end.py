@@ -9,13 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from drake_tactile.strategies import strategies_for
+
 REPO = Path(__file__).resolve().parent.parent
 REQUIRED = {"strategy", "trajectory", "trial", "mass_nmse", "ee_tracking_rmse_m", "ee_tracking_max_m",
             "torque_rmse_vs_oracle", "ee_tracking_rmse_last2000_m", "mass_nmse_first2000", "mass_nmse_last2000",
             "mass_nmse_incl_prior", "mass_settle_s", "mass_nmse_var_floor"}
 
 
-@pytest.mark.parametrize("task", ["ball", "dumbbell"])
+@pytest.mark.parametrize("task", ["ball", "dumbbell", "sliding_weight"])
 def test_quick_run_writes_metrics(task, tmp_path):
     out = tmp_path / task
     proc = subprocess.run([sys.executable, str(REPO / "experiments" / "run_diagram.py"), "--task", task, "--quick",
@@ -25,6 +27,7 @@ def test_quick_run_writes_metrics(task, tmp_path):
     strategies = {"pid_low_gain", "dynamics", "tactile", "fused", "direct", "direct_structured", "oracle", "inertial",
                   "tactile_physics"} | (
         {"fixed_mass"} if task == "ball" else set())
+    assert set(strategies_for(task)) == strategies
     assert {r["strategy"] for r in metrics["trials"]} == strategies
     for r in metrics["trials"]:
         assert REQUIRED <= set(r)
@@ -36,20 +39,29 @@ def test_quick_run_writes_metrics(task, tmp_path):
     assert set(metrics["regression"]) >= {"direct"} and all(
         len(v["nmse"]) == (5 if k.startswith("sensor") else 3) for k, v in metrics["regression"].items())
     assert metrics["timing_s"]["total"] > 0
-    # The logged estimate starts with the filter's prior (m0 = 0.0175) and the first update
+    # The logged estimate starts with the filter's prior (the task's: 0.0175 for the paper's
+    # tasks, the labelled 0.06 the moving-weight object starts as) and the first update
     # follows; mass_nmse counts the estimates from that update on, normalised by
     # max(var(m), (m2 - m1)^2 / 12).
-    m2 = {"ball": 0.03, "dumbbell": 0.06}[task]
+    m2 = {"ball": 0.03, "dumbbell": 0.06, "sliding_weight": 0.06}[task]
     for r in metrics["trials"]:
         if r["mass_nmse"] is None:
             continue
         d = np.load(out / "traces" / f"{r['strategy']}_traj{r['trajectory']:g}_trial{r['trial']}.npz")
         m_hat, m = d["m_hat"], d["m_true"][:len(d["m_hat"])]
-        assert m_hat[0] == 0.0175 and m_hat[1] != 0.0175
+        m0 = 0.06 if task == "sliding_weight" else 0.0175
+        assert m_hat[0] == m0 and m_hat[1] != m0
         den = max(np.var(m), (m2 - 0.005) ** 2 / 12)
         assert r["mass_nmse"] == pytest.approx(np.mean((m_hat[1:] - m[1:]) ** 2) / den, rel=1e-9)
         assert r["mass_nmse_incl_prior"] == pytest.approx(np.mean((m_hat - m) ** 2) / den, rel=1e-9)
-    assert (out / "diagrams" / f"{task}_dynamics.dot").is_file()
+    # The repository's diagrams/ holds this run's diagram of every strategy, as exported
+    # (system ids renumbered), and its rendering.
+    for strategy in strategies:
+        name = f"{task}_{strategy}"
+        committed = REPO / "diagrams" / f"{name}.dot"
+        assert committed.is_file() and (REPO / "diagrams" / f"{name}.svg").is_file(), f"no committed diagram {name}"
+        assert (out / "diagrams" / f"{name}.dot").read_text() == committed.read_text(), \
+            f"diagrams/{name}.dot differs from the exported one (run_diagram.py --task {task} --export-diagrams)"
     assert any(out.glob("fig*.png"))
     assert "strategy" in proc.stdout  # the summary table ends the run
 

@@ -37,8 +37,8 @@ def test_ports_and_no_feedthrough():
     assert not system.HasAnyDirectFeedthrough()
     context = system.CreateDefaultContext()
     cfg = KalmanConfig()
-    assert (cfg.m0, cfg.Q0, cfg.Omega) == (0.0175, 1e-2, 1e-9)
-    assert system.mass_port.Eval(context)[0] == cfg.m0
+    assert (cfg.m0, cfg.Q0, cfg.Omega) == (-1.0, 1e-2, 1e-9)  # m0: the task's prior, filled in by resolve
+    assert system.mass_port.Eval(context)[0] == 0.0175  # the paper's tasks' prior (DEFAULT_PRIOR_MASS)
     assert system.mass_variance_port.Eval(context)[0] == cfg.Q0
 
 

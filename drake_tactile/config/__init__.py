@@ -11,7 +11,8 @@ experiment); everything is importable from here.
 
 from drake_tactile.config.check import (FINITE, FRACTION, NONNEGATIVE, POSITIVE, ConfigError, Rule, apply_override,
                                         changed_fields, check_config, field_names, field_type)
-from drake_tactile.config.control import OBSERVATION_FILTER_HZ, ControlConfig, KalmanConfig, ModelBasedConfig
+from drake_tactile.config.control import (DEFAULT_PRIOR_MASS, OBSERVATION_FILTER_HZ, ControlConfig, KalmanConfig,
+                                          ModelBasedConfig)
 from drake_tactile.config.experiment import MAX_TRIALS, ExperimentConfig, MassScheduleConfig
 from drake_tactile.config.io import config_hash, dump_config, load_config, read_config_text, replace
 from drake_tactile.config.learning import INPUT_FILTER_HZ, LearningConfig, LwprParams
@@ -24,4 +25,4 @@ __all__ = ["ConfigError", "Rule", "POSITIVE", "NONNEGATIVE", "FRACTION", "FINITE
            "EightConfig", "LineConfig", "TrajectoryConfig", "PidConfig", "ExcitationConfig", "DataConfig",
            "SensingConfig", "DisturbanceConfig", "OBSERVATION_FILTER_HZ", "KalmanConfig", "ModelBasedConfig", "ControlConfig", "LwprParams",
            "INPUT_FILTER_HZ", "LearningConfig", "MassScheduleConfig", "ExperimentConfig", "MAX_OBJECT_MASS",
-           "MAX_TRIALS", "read_config_text"]
+           "MAX_TRIALS", "read_config_text", "DEFAULT_PRIOR_MASS"]

@@ -6,15 +6,21 @@ from typing import ClassVar
 
 from drake_tactile.config.check import NONNEGATIVE, POSITIVE, Rule
 
+DEFAULT_PRIOR_MASS = 0.0175
+"""The estimators' prior mass where a task gives none: the middle of the ball's labelled
+masses (0.005, 0.03)."""
+
+
 @dataclass
 class KalmanConfig:
     """Kalman mass-estimator knobs (eqs. 10-11): initial mean m0, initial variance Q0,
     transition noise Omega (paper 6.4: 1e-9)."""
-    RULES: ClassVar[dict] = {"m0": NONNEGATIVE, "Q0": POSITIVE, "Omega": NONNEGATIVE}
+    RULES: ClassVar[dict] = {"m0": Rule(low=0.0, sentinel=-1.0), "Q0": POSITIVE, "Omega": NONNEGATIVE}
     """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
 
 
-    m0: float = 0.0175
+    m0: float = -1.0
+    """-1: the task's prior (``TaskSpec.prior_mass``: 0.0175 for the paper's tasks)."""
     Q0: float = 1e-2
     Omega: float = 1e-9
 

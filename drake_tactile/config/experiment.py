@@ -27,7 +27,8 @@ class MassScheduleConfig:
     RULES: ClassVar[dict] = {
         "kind": Rule(choices=("linear", "sine", "steps")), "start": Rule(low=0.0, high=MAX_OBJECT_MASS, sentinel=-1.0),
         "end": Rule(low=0.0, high=MAX_OBJECT_MASS, sentinel=-1.0), "amplitude": Rule(low=0.0, high=MAX_OBJECT_MASS),
-        "period": POSITIVE, "times": NONNEGATIVE, "values": Rule(low=0.0, high=MAX_OBJECT_MASS)}
+        "period": POSITIVE, "times": NONNEGATIVE, "values": Rule(low=0.0, high=MAX_OBJECT_MASS),
+        "shift_scale": Rule(low=0.0, high=1.0)}
     """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
 
 
@@ -40,6 +41,9 @@ class MassScheduleConfig:
     period: float = 2.0
     times: list[float] = field(default_factory=list)
     values: list[float] = field(default_factory=list)
+    shift_scale: float = 1.0
+    """For a task whose mass distribution moves: its weight's schedule scaled by this (0 holds
+    the weight at the centre: the object is then a ball)."""
 
     def check(self, prefix: str = "") -> None:
         if self.kind == "steps":

@@ -75,7 +75,7 @@ from drake_tactile.lwpr.predictor import pack_capacity
 from drake_tactile.systems.sample_buffer import MultiRateUpdates, SampleLayout, period_steps_of
 
 
-from drake_tactile.config import KalmanConfig  # noqa: E402  (re-exported)
+from drake_tactile.config import DEFAULT_PRIOR_MASS, KalmanConfig  # noqa: E402  (re-exported)
 
 
 def kalman_mass_update(m, Q, y, g, h, var, Omega):
@@ -182,6 +182,8 @@ class MassPrior:
 
     @classmethod
     def of(cls, config: KalmanConfig) -> "MassPrior":
+        if config.m0 == -1:
+            raise ValueError("control.kalman.m0 is -1 (the task's prior): resolve the config first")
         return cls(float(config.m0), float(config.Q0))
 
 
@@ -204,7 +206,7 @@ class KalmanMassEstimator(LeafSystem):
             (module docstring; needs ``observation_model``); 1: every step.
     """
 
-    def __init__(self, n_obs, time_step=1e-3, m0=KalmanConfig.m0,
+    def __init__(self, n_obs, time_step=1e-3, m0=DEFAULT_PRIOR_MASS,
                  Q0=KalmanConfig.Q0, Omega=KalmanConfig.Omega,
                  skip_first=True, m_floor=None, var_floor=None,
                  observation_model=None, period_steps=1):

@@ -48,7 +48,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from drake_tactile.config import KalmanConfig
+from drake_tactile.config import DEFAULT_PRIOR_MASS, KalmanConfig
 from drake_tactile.systems.kalman import MassPrior, kalman_mass_update
 from drake_tactile.systems.sample_buffer import MultiRateUpdates, SampleLayout, period_steps_of
 from drake_tactile.tactile_physics import TactilePhysics, mass_force_update
@@ -67,7 +67,7 @@ class TactilePhysicsMassEstimator(LeafSystem):
         prefilter_hz: cutoff [Hz] of the low-pass on F and b (module docstring; 0: off).
     """
 
-    def __init__(self, physics: TactilePhysics, *, time_step: float = 1e-3, m0: float = KalmanConfig.m0,
+    def __init__(self, physics: TactilePhysics, *, time_step: float = 1e-3, m0: float = DEFAULT_PRIOR_MASS,
                  Q0: float = KalmanConfig.Q0, Omega: float = KalmanConfig.Omega, skip_first: bool = True,
                  m_floor: float | None = None, estimate_external_force: bool = False, force_std0: float = 1.0,
                  force_Omega: float = 1e-8, prefilter_hz: float = 0.0, period_steps: int = 1):
