@@ -1,8 +1,8 @@
 """Graphviz exports of each strategy's test diagram, for review.
 
 Always writes ``<task>_<strategy>.dot`` (Drake's ``GetGraphvizString`` with its system ids,
-which count the systems a process has made, renumbered in order of appearance: the same
-diagram gives the same file in any process); renders ``.svg`` with Graphviz's ``dot``
+which count the systems a process has made, renumbered in order of appearance, and its
+connections sorted: the same diagram gives the same file in any process); renders ``.svg`` with Graphviz's ``dot``
 binary when it is installed (a system package, e.g. ``apt-get install graphviz``), and
 otherwise says so once, in one line. The repository's ``diagrams/`` holds every registered
 strategy's of every task (``run_diagram.py --export-diagrams``; tests/test_end_to_end.py
@@ -40,9 +40,19 @@ _ID = re.compile(r"(digraph _|cluster|\bs)(\d+)")
 
 
 def canonical_dot(text: str) -> str:
-    """Graphviz text with its system ids renumbered 1, 2, ... in order of first appearance."""
+    """Graphviz text with its system ids renumbered 1, 2, ... in order of first appearance
+    and each run of edge lines sorted (Drake lists a diagram's connections in an order that
+    differs between processes)."""
     ids: dict[str, str] = {}
-    return _ID.sub(lambda m: m.group(1) + ids.setdefault(m.group(2), str(len(ids) + 1)), text)
+    text = _ID.sub(lambda m: m.group(1) + ids.setdefault(m.group(2), str(len(ids) + 1)), text)
+    out, edges = [], []
+    for line in text.split("\n"):
+        if " -> " in line:
+            edges.append(line)
+            continue
+        out += sorted(edges) + [line]
+        edges = []
+    return "\n".join(out + sorted(edges))
 
 
 def write_diagram(diagram, path: Path, max_depth: int = 1) -> list[Path]:

@@ -28,3 +28,14 @@ def test_gitignore_ignores_cache_and_results_as_folder_or_link():
     # ".cache/" (with the slash) matches a folder only; a link of that name would be tracked.
     lines = (REPO / ".gitignore").read_text().split()
     assert ".cache" in lines and "results" in lines
+
+
+def test_the_committed_diagrams_are_those_of_the_registered_strategies():
+    # one .dot and its .svg per (task, strategy that applies to it), nothing else
+    # (tests/test_end_to_end.py compares their content with a run's export)
+    from drake_tactile.strategies import strategies_for
+    from drake_tactile.tasks import TASKS
+
+    want = {f"{t}_{s}{ext}" for t in TASKS for s in strategies_for(t) for ext in (".dot", ".svg")}
+    have = {p.name for p in (REPO / "diagrams").iterdir()}
+    assert have == want, (sorted(want - have), sorted(have - want))
