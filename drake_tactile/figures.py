@@ -173,15 +173,16 @@ def plot_results(out_dir) -> list[Path]:
     return [p for p in written if p is not None]
 
 
-def true_pi_trace(config_yaml: str, q: np.ndarray, masses: np.ndarray, every: int = 10):
+def true_pi_trace(config_yaml: str, q: np.ndarray, masses: np.ndarray, every: int = 10, shifts=None):
     """The held object's true pi at every ``every``-th logged step (its mass and, for the
-    dumbbell, its hinge angle from the trace's plant positions): (indices, (n, 10))."""
+    dumbbell, its hinge angle from the trace's plant positions; for a moving weight, its
+    ``shifts``): (indices, (n, 10))."""
     from pydrake.common.yaml import yaml_load_typed
     from pydrake.systems.framework import DiagramBuilder
 
     from drake_tactile.config import ExperimentConfig
     from drake_tactile.inertial import object_pi
-    from drake_tactile.scene import build_scene, set_object_mass
+    from drake_tactile.scene import build_scene, set_object_context
 
     config = yaml_load_typed(schema=ExperimentConfig, data=config_yaml)
     scene = build_scene(DiagramBuilder(), config.scene)
@@ -190,7 +191,7 @@ def true_pi_trace(config_yaml: str, q: np.ndarray, masses: np.ndarray, every: in
     out = np.empty((idx.size, 10))
     for j, k in enumerate(idx):
         scene.plant.SetPositions(ctx, np.asarray(q[k], dtype=float))
-        set_object_mass(scene, ctx, float(masses[k]))
+        set_object_context(scene, ctx, float(masses[k]), 0.0 if shifts is None else float(shifts[k]))
         out[j] = object_pi(scene, ctx)
     return idx, out
 
@@ -207,7 +208,8 @@ def plot_inertial_estimates(out_dir: Path, metrics: dict, fname: str = "inertial
         return None
     from drake_tactile.inertial import PI_NAMES
 
-    idx, truth = true_pi_trace((out_dir / "config.yaml").read_text(), d["q"], d["m_true"])
+    idx, truth = true_pi_trace((out_dir / "config.yaml").read_text(), d["q"], d["m_true"],
+                               shifts=d["shift"] if "shift" in d else None)
     fig, axes = plt.subplots(2, 5, figsize=(15, 5.2), sharex=True)
     for i, ax in enumerate(axes.flat):
         ax.plot(d["t"], d["pi_hat"][:, i], lw=0.9, label="estimate")

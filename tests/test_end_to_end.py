@@ -62,7 +62,8 @@ def test_quick_run_writes_metrics(task, tmp_path):
         assert committed.is_file() and (REPO / "diagrams" / f"{name}.svg").is_file(), f"no committed diagram {name}"
         assert (out / "diagrams" / f"{name}.dot").read_text() == committed.read_text(), \
             f"diagrams/{name}.dot differs from the exported one (run_diagram.py --task {task} --export-diagrams)"
-    assert any(out.glob("fig*.png"))
+    for name, _ in metrics["task_info"]["figures"].values():  # the task's figures, as its TaskSpec names them
+        assert (out / name).is_file(), name
     assert "strategy" in proc.stdout  # the summary table ends the run
 
 
