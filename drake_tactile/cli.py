@@ -41,10 +41,12 @@ __all__ = ["InputError", "checking", "run", "one_line", "die_with_parent", "work
 
 # ----------------------------------------------------------------------------- the config of a tool
 
-QUICK = {"trials": 1, "test_steps": 400, "data.max_steps": 800, "learning.torque.n_epochs": 1,
-         "learning.sensor.n_epochs": 1, "learning.direct.n_epochs": 1, "learning.direct_structured.n_epochs": 1}
-"""What ``--quick`` sets (a smoke run: few steps, one trial, one epoch; and the last test
-trajectory only, where the config names none)."""
+QUICK = {"trials": 1, "test_steps": 400, "data.max_steps": 400, "learning.torque.n_epochs": 1,
+         "learning.sensor.n_epochs": 1, "learning.direct.n_epochs": 1, "learning.direct_structured.n_epochs": 1,
+         "learning.direct_masses": "[0.005,0.02,0.04,0.06]"}
+"""What ``--quick`` sets (a smoke run: as many recorded steps as test steps, one trial, one
+epoch, 4 of the direct maps' 12 contexts; and the last test trajectory only, where the
+config names none)."""
 
 
 def add_config_arguments(parser, *, task_default: str | None = "ball", task_required: bool = False,

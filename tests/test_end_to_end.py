@@ -20,8 +20,10 @@ REQUIRED = {"strategy", "trajectory", "trial", "mass_nmse", "ee_tracking_rmse_m"
 @pytest.mark.parametrize("task", ["ball", "dumbbell", "sliding_weight"])
 def test_quick_run_writes_metrics(task, tmp_path):
     out = tmp_path / task
+    # the ball's run on the default pool of two workers, the others in one process
+    workers = [] if task == "ball" else ["--set", "data.workers=1"]
     proc = subprocess.run([sys.executable, str(REPO / "experiments" / "run_diagram.py"), "--task", task, "--quick",
-                           "--out", str(out)], capture_output=True, text=True, timeout=600)
+                           *workers, "--out", str(out)], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     metrics = json.loads((out / "metrics.json").read_text())
     strategies = {"pid_low_gain", "dynamics", "tactile", "fused", "direct", "direct_structured", "oracle", "inertial",
@@ -76,6 +78,7 @@ def test_quick_run_with_the_linearized_estimator(tmp_path):
         out = tmp_path / estimator
         proc = subprocess.run([sys.executable, str(REPO / "experiments" / "run_diagram.py"), "--task", "ball", "--quick",
                                "--strategies", "dynamics,tactile", "--set", f"control.estimator={estimator}",
+                               "--set", "data.workers=1",
                                "--out", str(out)], capture_output=True, text=True, timeout=600)
         assert proc.returncode == 0, proc.stderr[-3000:]
         runs[estimator] = {r["strategy"]: r for r in json.loads((out / "metrics.json").read_text())["trials"]}
