@@ -39,3 +39,19 @@ def test_excited_copies_per_map():
     lc.sensor_excited_copies = -2
     with pytest.raises(ValueError, match="sensor_excited_copies"):
         lc.with_task_defaults({"sensor": 2}).excited_copies("sensor")
+
+
+def test_a_knob_added_later_keeps_the_keys_while_at_its_default():
+    # SceneConfig.hinge_damping came after the caches were keyed: at its default the hashed
+    # text is the scene's YAML without it (every data key, and the recorded noise seeds that
+    # derive from it, as before); any other value is a new key.
+    import hashlib
+
+    from drake_tactile.config import SceneConfig, config_hash, dump_config
+
+    c = SceneConfig(task="dumbbell")
+    text = dump_config(c)
+    assert "hinge_damping: -1.0\n" in text
+    old = hashlib.sha256(f"SceneConfig\n{text.replace('hinge_damping: -1.0' + chr(10), '')}".encode()).hexdigest()[:16]
+    assert config_hash(c) == old
+    assert config_hash(SceneConfig(task="dumbbell", hinge_damping=1e-3)) != old

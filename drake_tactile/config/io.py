@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import re
 from pathlib import Path
 from typing import TypeVar
 
@@ -88,9 +89,20 @@ def dump_config(config) -> str:
 
 
 def config_hash(*configs, length: int = 16) -> str:
-    """A stable hash of one or more configs (of their YAML), for cache keys."""
-    text = "\n---\n".join(f"{type(c).__name__}\n{dump_config(c)}" for c in configs)
+    """A stable hash of one or more configs (of their YAML), for cache keys. A field a class
+    lists in ``HASH_OMITS_AT_DEFAULT`` (fields added after caches were keyed) is left out of
+    the text while it holds that default, so that adding a knob keeps every existing key
+    (and the recorded data's noise seeds, which derive from them)."""
+    text = "\n---\n".join(f"{type(c).__name__}\n{_hashed_text(c)}" for c in configs)
     return hashlib.sha256(text.encode()).hexdigest()[:length]
+
+
+def _hashed_text(config) -> str:
+    text = dump_config(config)
+    for name, default in getattr(type(config), "HASH_OMITS_AT_DEFAULT", {}).items():
+        if getattr(config, name) == default:
+            text = re.sub(rf"(?m)^{re.escape(name)}: [^\n]*\n", "", text)
+    return text
 
 
 def replace(config: C, **changes) -> C:

@@ -28,6 +28,8 @@ class SceneConfig:
         "finger_preload": POSITIVE, "initial_mass": MASS, "mass_floor": POSITIVE, "settle_time": POSITIVE,
         "hinge_damping": Rule(low=0.0, high=10.0, sentinel=-1.0)}
     """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
+    HASH_OMITS_AT_DEFAULT: ClassVar[dict] = {"hinge_damping": -1.0}
+    """Fields added after the caches were keyed (drake_tactile.config.config_hash)."""
 
 
     task: str = "ball"
