@@ -429,8 +429,11 @@ def _eval_probe(content: str, label: str):
 
 
 def probe_nan_data(P: Probes):
-    """A cached recording whose torques are 1e200 times too large, digest updated: a clear
-    error naming the recording (exit 2), not a crash of the page and not a retrain loop."""
+    """A cached recording whose torques are 1e200 times too large, its digest updated: the
+    first run names it as damaged and records it again (it then finishes, page included);
+    the second finds everything cached and recomputes nothing (no retrain loop)."""
+    import io
+
     import numpy as np
 
     _quick_run(P)
@@ -441,7 +444,6 @@ def probe_nan_data(P: Probes):
     with np.load(path) as z:
         arrays = {k: z[k] for k in z.files}
     arrays["tau"] = arrays["tau"] * 1e200
-    import io
     buf = io.BytesIO()
     np.savez(buf, **arrays)
     path.write_bytes(buf.getvalue())
@@ -449,14 +451,16 @@ def probe_nan_data(P: Probes):
     meta["npz_sha256"] = hashlib.sha256(buf.getvalue()).hexdigest()
     meta["bytes"] = len(buf.getvalue())
     path.with_suffix(".json").write_text(json.dumps(meta))
-    codes = []
+    runs = []
     for k in range(2):
-        code, err, _ = P.run(f"{P.tool('run_diagram')} --task ball --quick --strategies pid_low_gain,dynamics "
-                             f"--out {P.scratch}/out_nan{k}")
-        codes.append(code)
-    ok = codes == [2, 2] and one_line_error(code, err) and path.name in err and "retrain" not in err
-    return ("a cached recording with torques x 1e200 (digest updated), run twice", codes, last_line(err), ok,
-            "exit 2 naming the recording both times")
+        runs.append(P.run(f"{P.tool('run_diagram')} --task ball --quick --strategies pid_low_gain,dynamics "
+                          f"--out {P.scratch}/out_nan{k}"))
+    (c1, e1, _), (c2, e2, _) = runs
+    named = next((ln.strip() for ln in e1.splitlines() if path.name in ln and "again" in ln), "")
+    redone = [ln.strip() for ln in e2.splitlines() if "unusable" in ln or "again" in ln or "retrain" in ln]
+    ok = c1 == 0 and c2 == 0 and bool(named) and not redone and "Traceback" not in e1 + e2
+    return ("a cached recording with torques x 1e200 (digest updated), run twice", [c1, c2], named or last_line(e1),
+            ok, f"named and recorded again in the first run: {bool(named)}; recomputed in the second: {redone[:1]}")
 
 
 def probe_replay_tmp_symlink(P: Probes):

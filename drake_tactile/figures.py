@@ -79,7 +79,8 @@ def plot_hand_paths(out_dir: Path, metrics: dict, fname: str, title: str, plane=
     ax.set_xlabel("xyz"[plane[0]] + " [m]")
     ax.set_ylabel("xyz"[plane[1]] + " [m]")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(fontsize=7)
+    if ax.get_legend_handles_labels()[0]:  # none when every trial failed
+        ax.legend(fontsize=7)
     ax.set_title(title, fontsize=10)
     return _save(fig, out_dir / fname)
 
