@@ -24,7 +24,8 @@ from drake_tactile.strategies import REGISTRY, Models
 __all__ = ["prepare_models", "DIRECT_OUTPUTS"]
 
 
-def prepare_models(config: ExperimentConfig, progress: bool = True, pool=None) -> tuple[Models, dict]:
+def prepare_models(config: ExperimentConfig, progress: bool = True, pool=None,
+                   evaluate: bool = True) -> tuple[Models, dict]:
     """Collects (cached) the data and trains (cached) the maps the strategies need; the
     uncached data recorded and the direct map's helper run on ``pool`` (None: all here).
 
@@ -32,7 +33,8 @@ def prepare_models(config: ExperimentConfig, progress: bool = True, pool=None) -
     output on the interleaved samples (the paper's split: every second sample of the
     training trajectories), ``nmse_whole_trajectory`` the nMSE per output on the PID data
     of the validation trajectories (whole trajectories the map never saw, at its masses;
-    cached), its receptive fields and training time. With ``learning.direct_dagger_rounds``
+    cached; left out with ``evaluate`` False, which records no validation data), its
+    receptive fields and training time. With ``learning.direct_dagger_rounds``
     > 0 the direct map is the aggregated one (drake_tactile/dagger.py) and its record adds
     ``dagger`` (rounds, recorded samples, held-out nMSE on the PID and the recorded parts);
     the direct map's record has its ``samples`` and ``training_samples`` in either case."""
@@ -58,6 +60,8 @@ def prepare_models(config: ExperimentConfig, progress: bool = True, pool=None) -
                             "train_seconds": tm.train_seconds}
         if tm.nmse_plain is not None:
             regression[name]["nmse_own_trajectories"] = tm.nmse_plain
+        if not evaluate:
+            return
         # Whole trajectories never trained on: the validation trajectories' PID data.
         paths = collect(config.task, masses, config.validation_trajectories, ccs[kind], progress=False)
 
@@ -78,7 +82,7 @@ def prepare_models(config: ExperimentConfig, progress: bool = True, pool=None) -
         if wanted & set(kinds):
             configs = ccs[kinds[0]]
             val.setdefault(configs.moving, (configs, set()))[1].update(masses)
-    for configs, masses in val.values():
+    for configs, masses in (val.values() if evaluate else ()):
         collect(config.task, sorted(masses), config.validation_trajectories, configs, progress=progress, pool=pool)
     # An untrained direct map is fitted in two processes (its data recorded first): a pool
     # worker fits all its outputs but the last while the linear-in-mass maps train here,

@@ -22,7 +22,7 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def dumbbell_records():
     cfg = resolve(ExperimentConfig(task="dumbbell", strategies=["dynamics", "direct_structured"]))
-    models = prepare_models(cfg, progress=False)[0]
+    models = prepare_models(cfg, progress=False, evaluate=False)[0]
     rigs = {}
     return [run_guarded_trial(cfg, models, s, tr, 0, rigs) for s in cfg.strategies for tr in cfg.test_trajectories]
 

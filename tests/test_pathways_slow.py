@@ -37,7 +37,7 @@ def _config(copies: int) -> ExperimentConfig:
 @pytest.fixture(scope="module")
 def default_models():
     cfg = _config(2)
-    return cfg, prepare_models(cfg, progress=False)[0]
+    return cfg, prepare_models(cfg, progress=False, evaluate=False)[0]
 
 
 @pytest.mark.parametrize("strategy", ["dynamics", "tactile"])
@@ -62,7 +62,7 @@ def test_excited_data_identify_the_inertia(default_models):
 
 def test_paper_data_alone_fail_the_dynamics_pathway():
     cfg = dataclasses.replace(_config(0), strategies=["dynamics"])
-    models = prepare_models(cfg, progress=False)[0]
+    models = prepare_models(cfg, progress=False, evaluate=False)[0]
     r = inertia_identification(cfg, models.torque.reg2, 0.03, 0.95, n_points=12)
     assert np.all(np.median(r, axis=0) < 0.5)
     rec, _ = run_test_trial(cfg, models, "dynamics", 0.95, 0)

@@ -28,7 +28,7 @@ def realistic_trials():
     cfg = ExperimentConfig(task="ball", strategies=list(STRATEGIES))
     cfg.sensing.model = "realistic"
     cfg = resolve(cfg)
-    models = prepare_models(cfg, progress=False)[0]
+    models = prepare_models(cfg, progress=False, evaluate=False)[0]
     return cfg, [run_test_trial(cfg, models, s, 0.95, 0)[0] for s in STRATEGIES]
 
 
