@@ -155,8 +155,8 @@ def probe_sweep_grid(P: Probes):
     out = P.scratch / "sweep_grid"
     code, err, wall = P.run(f"{P.tool('sweep')} --task ball --strategies pid_low_gain --set test_steps=100 "
                             f"--set test_trajectories=[1.0] --workers 1 --no-progress "
-                            f"--grid 'disturbance.force_N=[1e-1,0,0]' --out {out}")
-    return ("sweep.py ... --grid 'disturbance.force_N=[1e-1,0,0]'", code, last_line(err),
+                            f"--set disturbance.duration_s=0.1 --grid 'disturbance.force_N=[1e-1,0,0]' --out {out}")
+    return ("sweep.py ... --set disturbance.duration_s=0.1 --grid 'disturbance.force_N=[1e-1,0,0]'", code, last_line(err),
             code == 0 and "Traceback" not in err, f"{wall:.0f} s; expected exit 0 (0.1 N is a valid push)")
 
 
@@ -651,7 +651,7 @@ PROBES = {
     "out_repo": probe_out_repo, "out_above_git": probe_out_above_git,
     "test_steps": _set_probe("test_steps=-5"), "schedule_start": _set_probe("schedule.start=-0.5"),
     "object_loss_nan": _set_probe("control.object_loss_m=nan"),
-    "force_1e-1": _set_probe("disturbance.force_N=[1e-1,0,0]", expect=0),
+    "force_1e-1": _set_probe("disturbance.force_N=[1e-1,0,0]", expect=0, extra="--set disturbance.duration_s=0.1"),
     "force_1e9": _set_probe("disturbance.force_N=[1e9,0,0]"),
     "force_nan": _set_probe("disturbance.force_N=[nan,0,0]"),
     "sweep_grid": probe_sweep_grid, "sweep_typo": probe_sweep_typo, "sweep_scheduler": probe_sweep_scheduler,
