@@ -89,6 +89,8 @@ def resolve(config: ExperimentConfig) -> ExperimentConfig:
     if c.control.observation_filter_hz == -1:
         c.control.observation_filter_hz = OBSERVATION_FILTER_HZ[c.sensing.model]
     d = c.disturbance
+    if d.hinge_offset_deg != 0.0 and spec.hinge is None:
+        raise ConfigError(f"disturbance.hinge_offset_deg: the {c.task} task's object has no hinge")
     if d.duration_s == 0 and any(f != 0.0 for f in d.force_N):
         raise ConfigError(f"disturbance.duration_s: 0 with force_N {list(d.force_N)}: no push would act; give its "
                           "duration (and start_s)")

@@ -123,7 +123,8 @@ def build_rig(strategy_name: str, config: ExperimentConfig, jt: JointTrajectory,
     return Rig(strategy_name, diagram, Simulator(diagram), station, jt, loggers, composite, parts, x_desired)
 
 
-def reset_rig(rig: Rig, config: ExperimentConfig, mass: float, seed: int, shift: float = 0.0) -> np.ndarray:
+def reset_rig(rig: Rig, config: ExperimentConfig, mass: float, seed: int, shift: float = 0.0,
+              hinge_offset: float = 0.0) -> np.ndarray:
     """Starts a trial on ``rig``: everything to its defaults at t = 0, the station reset
     (object at ``mass``, a moving weight at ``shift``, settled in the hand of the still arm at the trajectory's start,
     sensors latched and seeded from ``seed``), a low-gain PID's integral holding the arm,
@@ -132,7 +133,7 @@ def reset_rig(rig: Rig, config: ExperimentConfig, mass: float, seed: int, shift:
     context = rig.simulator.get_mutable_context()
     context.SetTime(0.0)
     rig.diagram.SetDefaultContext(context)
-    tau_hold = rig.station.reset(context, rig.jt.q0(), mass, seed, shift)
+    tau_hold = rig.station.reset(context, rig.jt.q0(), mass, seed, shift, hinge_offset)
     if rig.composite.pid is not None:
         set_pid_integral(rig.composite.pid, rig.composite.pid.GetMyMutableContextFromRoot(context), tau_hold)
     if rig.parts.reset is not None:

@@ -107,15 +107,22 @@ class Station:
                 self.shift_source.GetMyMutableContextFromRoot(root_context)).SetAtIndex(0, float(shift))
         return m
 
-    def reset(self, root_context: Context, q0, mass: float, seed: int, shift: float = 0.0) -> np.ndarray:
+    def reset(self, root_context: Context, q0, mass: float, seed: int, shift: float = 0.0,
+              hinge_offset: float = 0.0) -> np.ndarray:
         """Starts a trial (module docstring): the station's context to its defaults at the
         root's time, the object at ``mass``, the arm at rest at ``q0`` with pads and object
         settled, the sensors latched at that state with the holding torque and seeded from
-        ``seed``. Returns the torque that holds the arm against gravity there."""
+        ``seed``; a swinging object's hinge ``hinge_offset`` [rad] from where it settled.
+        Returns the torque that holds the arm against gravity there."""
         self.system.SetDefaultContext(self.system.GetMyMutableContextFromRoot(root_context))
         m = self.set_object_context(root_context, mass, shift)
         plant_context = self.plant_context(root_context)
         x = settled_state(self.scene.config, q0, m, shift=shift)
+        if hinge_offset != 0.0:  # the bar released away from hanging, at rest
+            if self.scene.hinge is None:
+                raise ValueError("a hinge offset needs an object with a hinge")
+            x = x.copy()
+            x[self.scene.hinge.position_start()] += hinge_offset
         self.scene.plant.SetPositionsAndVelocities(plant_context, x)
         tau_hold = hold_torque(self.scene, plant_context)
         self.blocks.reset(root_context, lambda s: s.GetMyMutableContextFromRoot(root_context), q0, tau_hold, seed)

@@ -85,7 +85,8 @@ def run_test_trial(config: ExperimentConfig, models: Models, strategy: str, traj
     shifts = None if shifts is None else shifts[:n_steps]
     if rig is None:
         rig = build_rig(strategy, config, jt, models)
-    reset_rig(rig, config, masses[0], trial_seed(config, trial), 0.0 if shifts is None else shifts[0])
+    reset_rig(rig, config, masses[0], trial_seed(config, trial), 0.0 if shifts is None else shifts[0],
+              np.radians(config.disturbance.hinge_offset_deg))
     offset = float(np.linalg.norm(rig.scene.object_displacement(rig.station.plant_context(rig.simulator.get_context()))))
     if not offset < config.control.object_loss_m:
         raise TrialFailure(f"object not held after settling: {offset * 1e3:.1f} mm from the grasp centre "

@@ -165,3 +165,34 @@ def test_model_based_strategies_build_and_log_their_own_signals(task):
         for log_name in extra:
             data = rig.loggers[log_name].FindLog(rig.simulator.get_context()).data()
             assert data.shape == (10, 6) and np.all(np.isfinite(data))
+
+
+def test_a_hinge_offset_starts_the_bar_off_hanging_at_rest_and_a_moving_weight_where_it_is_set():
+    from drake_tactile.scene import settled_state
+
+    builder = DiagramBuilder()
+    station = make_station(builder, SceneConfig(task="dumbbell"))
+    diagram = builder.Build()
+    ctx = diagram.CreateDefaultContext()
+    q0 = joint_trajectory("dumbbell", 0.55).q0()
+    station.reset(ctx, q0, 0.03, 0, hinge_offset=np.radians(30.0))
+    plant_ctx = station.plant_context(ctx)
+    settled = settled_state(SceneConfig(task="dumbbell"), q0, 0.03)
+    plant = station.plant
+    hinge = station.scene.hinge
+    assert hinge.get_angle(plant_ctx) == pytest.approx(settled[hinge.position_start()] + np.radians(30.0), abs=1e-12)
+    # the rest of the state (rates included) is the settled one
+    assert hinge.get_angular_rate(plant_ctx) == settled[plant.num_positions() + hinge.velocity_start()]
+    with pytest.raises(ValueError, match="needs an object with a hinge"):
+        builder = DiagramBuilder()
+        ball = make_station(builder, SceneConfig(task="ball"))
+        ball.reset(builder.Build().CreateDefaultContext(), joint_trajectory("ball", 1.0).q0(), 0.03, 0,
+                   hinge_offset=0.1)
+    # the moving weight's shift is the station's ground truth, and the held body's centre of mass
+    builder = DiagramBuilder()
+    sw = make_station(builder, SceneConfig(task="sliding_weight"))
+    ctx = builder.Build().CreateDefaultContext()
+    sw.reset(ctx, joint_trajectory("sliding_weight", 1.0).q0(), 0.06, 0, shift=0.5)
+    assert sw.GetOutputPort("object.shift").Eval(sw.system.GetMyContextFromRoot(ctx))[0] == 0.5
+    body = sw.scene.object_bodies[0]
+    np.testing.assert_allclose(body.CalcCenterOfMassInBodyFrame(sw.plant_context(ctx)), [0.03, 0.0, 0.0], atol=1e-15)

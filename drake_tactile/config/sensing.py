@@ -64,13 +64,17 @@ class DisturbanceConfig:
     ``duration_s`` seconds of a test trial, zero otherwise (and by default). Each component
     within +-1000 N (the grip holds 6-12 N, docs/tools.md: a larger figure is a typo)."""
     RULES: ClassVar[dict] = {"force_N": Rule(low=-1e3, high=1e3, length=3), "start_s": NONNEGATIVE,
-                              "duration_s": NONNEGATIVE}
+                              "duration_s": NONNEGATIVE, "hinge_offset_deg": Rule(low=-90.0, high=90.0)}
     """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
 
 
     force_N: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     start_s: float = 0.0
     duration_s: float = 0.0
+    hinge_offset_deg: float = 0.0
+    """For an object that swings: its hinge this far from hanging at a test trial's start, the
+    bar released there at rest (a swing the hand's path does not start; the training data
+    start hanging). 0: hanging."""
 
     def active(self) -> bool:
         return self.duration_s > 0 and any(f != 0.0 for f in self.force_N)
