@@ -14,7 +14,7 @@ browser with no server. Shown:
   kappa (rest - q_pad) = -kappa s minus the pad's preload (the force it presses with on a
   weightless object at rest). An arrow pointing at the pad is extra pressing, one pointing
   away from it is relief; length ``force_scale`` metres per newton;
-* for an object whose mass distribution moves, its weight (orange) where the trace's
+* for an object whose mass distribution moves, its weight (yellow) where the trace's
   ``shift`` puts it along the rod;
 * an overlay with the trial's name, the time, the true mass, the estimate (if the
   strategy estimates one) and the hand's distance from the desired point.
@@ -60,7 +60,7 @@ from drake_tactile.scene import build_scene
 DESIRED_RGBA = Rgba(0.1, 0.35, 0.95, 1.0)
 ACTUAL_RGBA = Rgba(0.6, 0.1, 0.75, 1.0)
 FORCE_RGBA = Rgba(0.0, 0.75, 0.85, 1.0)
-WEIGHT_RGBA = Rgba(0.95, 0.6, 0.1, 1.0)
+WEIGHT_RGBA = Rgba(0.95, 0.85, 0.1, 1.0)
 BACKGROUND_RGB = (0.93, 0.94, 0.96)
 """The 3-D view's (uniform) background colour."""
 
