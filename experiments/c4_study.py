@@ -86,7 +86,7 @@ def table(rows: list[dict]) -> str:
              + " | ".join(f"{s}: last-2000 nMSE (x first-2000) per line" for s in PATHWAYS) + " | C4 |",
              "| --- | --- | --- | " + " | ".join("---" for _ in PATHWAYS) + " | --- |"]
     for r in rows:
-        nl = "–" if r["nonlinearity_whole"] is None else f"{r['nonlinearity_whole']:.2g} / {r['nonlinearity_hold']:.2g}"
+        nl = "–" if r["nonlinearity_whole"] is None else f"{r['nonlinearity_whole']:.1e} / {r['nonlinearity_hold']:.1e}"
         cells = []
         for s in PATHWAYS:
             per = r["pathways"].get(s, {})
