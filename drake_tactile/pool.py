@@ -68,6 +68,15 @@ class _ClosingHeartbeat(logging.Filter):
         return not any(word in status for word in ("closing", "closed", "failed"))
 
 
+class _Shutdown(logging.Filter):
+    """Drops the scheduler's "... caused the cluster to lose scattered data" record while the
+    pool closes on purpose: objects a caller still held (a ``submit``'s shared arguments) go
+    with the workers then, as they should, and Dask logs that as an error."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "lose scattered data" not in record.getMessage()
+
+
 def _worker_setup(dask_worker=None) -> None:
     """Runs in every local worker process when it starts (a Dask worker plugin)."""
     from drake_tactile.cli import worker_signals
@@ -163,7 +172,13 @@ class Pool:
         an error with two tracebacks (measured: benchmarks/good_run_stderr.py)."""
         client, cluster, self.client, self._cluster = self.client, self._cluster, None, None
         if cluster is not None:
-            cluster.close()
+            scheduler_log = logging.getLogger("distributed.scheduler")
+            quiet = _Shutdown()
+            scheduler_log.addFilter(quiet)
+            try:
+                cluster.close()
+            finally:
+                scheduler_log.removeFilter(quiet)
         if client is not None:
             client.close()
 
@@ -204,6 +219,7 @@ class Pool:
                 yield future.result()
         finally:
             self.client.cancel([f for f in futures if not f.done()])
+            self.client.cancel(args)  # the shared objects are released, not lost when the pool closes
 
     def submit(self, fn, *args):
         """Starts ``fn(*args)`` on a worker; returns its Dask future (``.result()``,
