@@ -26,14 +26,14 @@ from drake_tactile.strategies import REGISTRY
 from drake_tactile.tasks import task_spec
 from drake_tactile.trials import run_guarded_trial, summarize
 
-__all__ = ["run_experiment", "combos"]
+__all__ = ["run_experiment", "combos", "run_combo"]
 
 
 def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def _run_combo(jobs, config: ExperimentConfig, models, out_dir: str) -> list[dict]:
+def run_combo(jobs, config: ExperimentConfig, models, out_dir: str) -> list[dict]:
     """The trials ``jobs`` of one (strategy, trajectory), in whichever process runs it: one
     rig built for all of them and dropped after."""
     rigs: dict = {}
@@ -108,7 +108,7 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: 
             bar, results = Progress(len(jobs), "trials", "trial"), []
             # One (strategy, trajectory) at a time to whichever worker is free: each builds
             # only the rigs of the groups it runs.
-            for part in pool.map_unordered(_run_combo, combos(jobs), config, models, str(out.resolve())):
+            for part in pool.map_unordered(run_combo, combos(jobs), config, models, str(out.resolve())):
                 results += part
                 bar.update(len(part), _postfix(part))
             bar.close(f"trials: {len(jobs)} in {bar.elapsed:.1f} s on {workers} worker(s)")

@@ -13,18 +13,26 @@ import pytest
 from drake_tactile.claims import THRESHOLDS, evaluate_claims
 from drake_tactile.config import ExperimentConfig
 from drake_tactile.models import prepare_models
+from drake_tactile.pool import Pool
 from drake_tactile.resolve import resolve
-from drake_tactile.trials import run_guarded_trial
+from drake_tactile.experiment import run_combo, combos
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def dumbbell_records():
+def dumbbell_records(tmp_path_factory):
+    # The suite's longest fixture: its recordings and trials on a pool of two workers, which
+    # use a core whenever the other test worker leaves one idle (experiment.run_experiment's
+    # own stages, its traces into a scratch folder).
     cfg = resolve(ExperimentConfig(task="dumbbell", strategies=["dynamics", "direct_structured"]))
-    models = prepare_models(cfg, progress=False, evaluate=False)[0]
-    rigs = {}
-    return [run_guarded_trial(cfg, models, s, tr, 0, rigs) for s in cfg.strategies for tr in cfg.test_trajectories]
+    out = tmp_path_factory.mktemp("dumbbell_c5")
+    (out / "traces").mkdir()
+    jobs = [(s, tr, 0) for s in cfg.strategies for tr in cfg.test_trajectories]
+    with Pool(2) as pool:
+        models = prepare_models(cfg, progress=False, pool=pool, evaluate=False)[0]
+        records = [r for part in pool.map_unordered(run_combo, combos(jobs), cfg, models, str(out)) for r in part]
+    return sorted(records, key=lambda r: (r["strategy"], r["trajectory"]))
 
 
 def test_c5_holds_for_the_structured_direct_map(dumbbell_records):
