@@ -29,6 +29,7 @@ def main() -> int:
     p.add_argument("--runs", type=int, default=50)
     p.add_argument("--repo", default=str(Path(__file__).resolve().parent.parent),
                    help="the checkout whose experiments/run_diagram.py runs (default: this one)")
+    p.add_argument("--keep", help="a folder to keep each unclean run's whole stderr and logs in")
     args = p.parse_args()
     if args.runs < 1:
         print("error: --runs must be >= 1", file=sys.stderr)
@@ -50,6 +51,12 @@ def main() -> int:
             ok = r.returncode == 0 and not bad
             if not ok:
                 unclean.append({"run": k, "exit": r.returncode, "lines": bad[:4]})
+                if args.keep:
+                    keep = Path(args.keep)
+                    keep.mkdir(parents=True, exist_ok=True)
+                    (keep / f"run{k}.stderr").write_text(r.stderr)
+                    for log in (Path(tmp) / "logs").glob("*.log"):
+                        (keep / f"run{k}_{log.name}").write_text(log.read_text())
             print(f"run {k + 1}/{args.runs}: exit {r.returncode}, {walls[-1]:.1f} s, "
                   f"{'clean' if ok else 'UNCLEAN: ' + ' | '.join(bad[:2])}", flush=True)
     print(json.dumps({"repo": str(repo), "runs": args.runs, "clean": args.runs - len(unclean),
