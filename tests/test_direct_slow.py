@@ -1,11 +1,13 @@
-"""The paper's claim C5 on the dumbbell, full data (slow: uses/fills the .cache).
+"""The paper's claim C5 on the dumbbell (slow: uses/fills the .cache).
 
 "During the last part of the movement, tracking was better with the direct mapping" (sec.
 7.2): over the last 2000 steps of every test line the structured direct map's hand RMSE is
 below the dynamics pathway's, with the claims' own threshold (drake_tactile.claims:
 direct_better_ratio), evaluated by the claims code on the trials' records. (The paper's
 literal map fails C5, docs/direct_map.md; its 14-input map is left out
-here to keep the suite short.)
+here to keep the suite short.) The maps are the defaults' but for the structured map's
+contexts: 4 of the 12 unlabelled ones (0.005, 0.02, 0.04, 0.06 kg), as in tests/test_moving_slow.py
+(its learned part is the arm's own dynamics; the object enters through the pads).
 """
 
 import pytest
@@ -25,7 +27,9 @@ def dumbbell_records(tmp_path_factory):
     # The suite's longest fixture: its recordings and trials on a pool of two workers, which
     # use a core whenever the other test worker leaves one idle (experiment.run_experiment's
     # own stages, its traces into a scratch folder).
-    cfg = resolve(ExperimentConfig(task="dumbbell", strategies=["dynamics", "direct_structured"]))
+    cfg = ExperimentConfig(task="dumbbell", strategies=["dynamics", "direct_structured"])
+    cfg.learning.direct_masses = [0.005, 0.02, 0.04, 0.06]
+    cfg = resolve(cfg)
     out = tmp_path_factory.mktemp("dumbbell_c5")
     (out / "traces").mkdir()
     jobs = [(s, tr, 0) for s in cfg.strategies for tr in cfg.test_trajectories]

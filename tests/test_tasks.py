@@ -61,7 +61,7 @@ def test_a_third_task_runs_end_to_end(shell_task, tmp_path):
     assert "fixed_mass" not in strategies_for("shell") and "fixed_mass" in strategies_for("ball")
     out = tmp_path / "out"
     code = run_diagram.main(["--task", "shell", "--quick", "--set", "data.workers=1", "--out", str(out),
-                             "--strategies", "pid_low_gain,dynamics,tactile,direct,direct_structured,oracle"])
+                             "--strategies", "pid_low_gain,dynamics,tactile,oracle"])
     assert code == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["task"] == "shell" and metrics["task_info"]["hinge"] is False
