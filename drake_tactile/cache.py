@@ -9,8 +9,8 @@ the content parses (the caller's ``parse``); an entry that fails is reported onc
 the damaged file and why, and made again; writing is atomic (a reader sees the old entry or
 the new one, never a part), with the user's umask.
 
-Folders: ``$DRAKE_TACTILE_CACHE`` (default ``<repository>/.cache``), ``data/`` and
-``models/`` below it.
+Folders: ``$DRAKE_TACTILE_CACHE`` (default ``<repository>/.cache``), ``data/``, ``models/``
+and ``ik/`` below it.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from typing import Callable
 
 from drake_tactile.artifacts import atomic_write_bytes
 
-__all__ = ["CACHE_ROOT", "DATA_DIR", "MODEL_DIR", "Entry", "EntryProblem", "entry_problem", "entry_lock",
+__all__ = ["CACHE_ROOT", "DATA_DIR", "MODEL_DIR", "IK_DIR", "Entry", "EntryProblem", "entry_problem", "entry_lock",
            "load_or_make"]
 
 _REPO = Path(__file__).resolve().parent.parent
@@ -36,6 +36,8 @@ DATA_DIR = CACHE_ROOT / "data"
 """Recorded trials (drake_tactile/data.py) and DAgger recordings (dagger.py)."""
 MODEL_DIR = CACHE_ROOT / "models"
 """Trained maps (drake_tactile/learning.py)."""
+IK_DIR = CACHE_ROOT / "ik"
+"""The IK solutions along the tasks' hand paths (drake_tactile/trajectories.py)."""
 
 
 class EntryProblem(ValueError):

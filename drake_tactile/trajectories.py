@@ -18,6 +18,8 @@ raises :class:`WorkspaceError` with the reason, before any simulation.
 from __future__ import annotations
 
 import functools
+import hashlib
+import io
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +28,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from pydrake.trajectories import PiecewisePolynomial
 
+from drake_tactile.cache import IK_DIR, Entry, EntryProblem, load_or_make
 from drake_tactile.config import ExcitationConfig, SceneConfig, TrajectoryConfig, dump_config
 from drake_tactile.paths import HandPath
 from drake_tactile.tasks import task_spec
@@ -236,13 +239,50 @@ class JointTrajectory:
                                self.traj.EvalDerivative(t, 2).ravel()])
 
 
+IK_FORMAT_VERSION = 1
+
+
+def ik_entry(task: str, path: HandPath, config: TrajectoryConfig) -> Entry:
+    """The cache entry of the IK solution along ``path``, keyed by what makes it: the hand
+    points, the IK's settings (``config``), the task's scene and the arm's model files."""
+    from drake_tactile.scene import MODELS_DIR
+
+    h = hashlib.sha256(f"ik v{IK_FORMAT_VERSION} {task}\n".encode())
+    for text in (dump_config(SceneConfig(task=task)), dump_config(config),
+                 (MODELS_DIR / "lwr3.sdf").read_text(), (MODELS_DIR / "tactile_gripper.sdf").read_text()):
+        h.update(text.encode())
+    h.update(np.ascontiguousarray(path.p, dtype=float).tobytes())
+    return Entry(IK_DIR / f"{task}_traj{float(path.name):g}_{h.hexdigest()[:16]}.npz")
+
+
+def _solve_path(task: str, path: HandPath, config: TrajectoryConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(q (N, 3), hand error (N,)) along ``path``: read from the cache, or solved and cached."""
+    n = len(path.p)
+
+    def parse(data: bytes, meta: dict):
+        with np.load(io.BytesIO(data)) as z:
+            q, err = z["q"], z["ik_error"]
+        if q.shape != (n, 3) or err.shape != (n,) or not (np.all(np.isfinite(q)) and np.all(err <= 1e-6)):
+            raise EntryProblem(f"IK solution of shape {q.shape}, {err.shape} for {n} points, or not solved")
+        return q, err
+
+    def make():
+        kin = arm_kinematics(task)
+        check_reach(path, kin, config)
+        # Polish the start pose from the elbow-bent guess, then follow the path.
+        q_start, _, _ = solve_ik(kin, path.p[:1], config.elbow_guess, config)
+        q, err, _ = solve_ik(kin, path.p, q_start[0], config)
+        buf = io.BytesIO()
+        np.savez(buf, q=q, ik_error=err)
+        return (q, err), buf.getvalue(), {"task": task, "trajectory": float(path.name), "points": n}
+
+    (q, err), _, _ = load_or_make(ik_entry(task, path, config), parse, make, label=f"IK of {task} {path.name:g}")
+    return q, err
+
+
 def _joint_trajectory(task: str, name: float, config: TrajectoryConfig) -> JointTrajectory:
     path = hand_path(task, name, config)
-    kin = arm_kinematics(task)
-    check_reach(path, kin, config)
-    # Polish the start pose from the elbow-bent guess, then follow the path.
-    q_start, _, _ = solve_ik(kin, path.p[:1], config.elbow_guess, config)
-    q, err, _ = solve_ik(kin, path.p, q_start[0], config)
+    q, err = _solve_path(task, path, config)
     zero = np.zeros((3, 1))
     traj = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(path.t, q.T, zero, zero)
     return JointTrajectory(path=path, q=q, ik_error=err, traj=traj)
@@ -253,7 +293,8 @@ _JT_CACHE: dict[tuple, JointTrajectory] = {}
 
 def joint_trajectory(task: str, name, config: TrajectoryConfig | None = None) -> JointTrajectory:
     """The IK'd, splined joint trajectory of ``task``'s trajectory ``name`` (memoised per
-    process; ~0.3-0.5 s to compute). Raises WorkspaceError for a path the arm cannot follow."""
+    process; its IK solution cached on disk, :func:`ik_entry`: ~3 s to solve on a slow
+    machine). Raises WorkspaceError for a path the arm cannot follow."""
     config = config or TrajectoryConfig()
     value = parse_trajectory(task, name, config)
     key = (task, value, dump_config(config))

@@ -134,3 +134,32 @@ def test_excited_trajectory_rests_at_ends_and_stays_near_the_path():
     assert np.all(np.std(a1 - a0, axis=0) > 1.5)
     with pytest.raises(ValueError, match="excited copy"):
         excited_trajectory(ex, e, 2)
+
+
+def test_ik_solution_is_cached_on_disk_bit_for_bit_and_a_damaged_entry_is_solved_again(tmp_path, monkeypatch):
+    import drake_tactile.trajectories as T
+
+    monkeypatch.setattr(T, "IK_DIR", tmp_path)
+    cfg = TrajectoryConfig()
+    path = hand_path("dumbbell", 0.5, cfg)
+    kin = arm_kinematics("dumbbell")
+    q, err = T._solve_path("dumbbell", path, cfg)  # solved and written
+    entry = T.ik_entry("dumbbell", path, cfg)
+    assert entry.exists() and err.max() <= 1e-6
+    for k in range(0, len(q), 211):  # the forward kinematics puts the hand on the path
+        assert np.linalg.norm(kin.position(q[k]) - path.p[k]) <= 1e-6
+    solve = T.solve_ik
+
+    def no_solving(*args, **kwargs):
+        raise AssertionError("solved again")
+
+    monkeypatch.setattr(T, "solve_ik", no_solving)
+    q2, err2 = T._solve_path("dumbbell", path, cfg)  # read, not solved
+    assert np.array_equal(q2, q) and np.array_equal(err2, err)
+    # what made it is its key: another path or other IK settings are other entries
+    assert T.ik_entry("dumbbell", hand_path("dumbbell", 0.55, cfg), cfg).path != entry.path
+    assert T.ik_entry("dumbbell", path, TrajectoryConfig(ik_tolerance=1e-10)).path != entry.path
+    monkeypatch.setattr(T, "solve_ik", solve)
+    entry.path.write_bytes(b"not an npz")
+    q3, _ = T._solve_path("dumbbell", path, cfg)
+    assert np.array_equal(q3, q)
