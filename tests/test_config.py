@@ -55,3 +55,22 @@ def test_a_knob_added_later_keeps_the_keys_while_at_its_default():
     old = hashlib.sha256(f"SceneConfig\n{text.replace('hinge_damping: -1.0' + chr(10), '')}".encode()).hexdigest()[:16]
     assert config_hash(c) == old
     assert config_hash(SceneConfig(task="dumbbell", hinge_damping=1e-3)) != old
+
+
+def test_dump_config_is_drakes_yaml_of_the_value_it_holds_now():
+    # dump_config remembers texts by value: a config changed in place (a nested list, a
+    # nested field) dumps as Drake's own yaml_dump_typed of its new value, and equal values
+    # of different types are not confused.
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from drake_tactile.config import SceneConfig, TrajectoryConfig, dump_config
+
+    c = ExperimentConfig()
+    first = dump_config(c)
+    assert first == yaml_dump_typed(c)
+    c.learning.direct_masses.append(0.5)
+    c.control.kalman.m0 = 0.25
+    assert dump_config(c) == yaml_dump_typed(c) != first
+    assert "0.25" in dump_config(c)
+    assert dump_config(SceneConfig(task="ball")) == yaml_dump_typed(SceneConfig(task="ball"))
+    assert dump_config(TrajectoryConfig()) == yaml_dump_typed(TrajectoryConfig())

@@ -83,9 +83,20 @@ def load_config(path: str | Path, schema: type[C], *, defaults: C | None = None)
         raise ValueError(f"{path}: {text}") from err
 
 
+_DUMPED: dict[tuple[type, str], str] = {}
+
+
 def dump_config(config) -> str:
-    """The config as YAML text (all fields, resolved)."""
-    return yaml_dump_typed(config)
+    """The config as YAML text (all fields, resolved). Remembered per value (the dataclass's
+    repr, every field's included): Drake's yaml_dump_typed costs ~5 ms a call, and cache keys
+    dump the same configs hundreds of times a run."""
+    key = (type(config), repr(config))
+    text = _DUMPED.get(key)
+    if text is None:
+        if len(_DUMPED) >= 4096:
+            _DUMPED.clear()
+        text = _DUMPED[key] = yaml_dump_typed(config)
+    return text
 
 
 def config_hash(*configs, length: int = 16) -> str:
