@@ -1,10 +1,12 @@
 #!/usr/bin/env python3
-"""Screenshots of a ball replay, a dumbbell replay (mid-swing) and a results page, taken in
-headless Chromium with the same functions as tests/test_browser.py (and the same
-not-blank check).
+"""Screenshots of a ball replay, a dumbbell replay (mid-swing), a sliding-weight replay (the
+weight half way out) and a results page, taken in headless Chromium with the same functions
+as tests/test_browser.py (and the same not-blank check).
 
     python experiments/screenshots.py --out docs --results results/ball
     python experiments/screenshots.py --out docs --strategy tactile --results results/ball
+    python experiments/screenshots.py --out docs --tasks sliding_weight \
+        --sliding-weight-trace results/sliding_weight/traces/tactile_traj0.95_trial0.npz
 
 Each replay is of one full test trial (the task's last test trajectory, trial 0) of
 ``--strategy``, run here (its learned maps come from the cache, or are trained), unless
@@ -44,10 +46,13 @@ def _trial(task: str, strategy: str):
 
 def _moment(task: str, trace: dict) -> float:
     """The time shown: the ball's largest hand error; the dumbbell's widest swing away from
-    its starting (hanging) angle during the motion."""
+    its starting (hanging) angle during the motion; the sliding weight half way out."""
     t = trace["t"]
     if task == "ball":
         return float(t[np.argmax(np.linalg.norm(trace["p"] - trace["p_d"], axis=1))])
+    if task == "sliding_weight":
+        shift = np.asarray(trace["shift"], dtype=float)
+        return float(t[:len(shift)][np.argmin(np.abs(shift - 0.5 * shift.max()))])
     moving = t <= 5.0
     return float(t[moving][np.argmax(np.abs(trace["hinge"][moving] - trace["hinge"][0]))])
 
@@ -72,9 +77,18 @@ def _main(argv) -> int:
     p.add_argument("--strategy", default="pid_low_gain", help="strategy of the replayed trials (default pid_low_gain)")
     p.add_argument("--ball-trace", help="a saved ball trace (traces/*.npz of a results folder) instead of a new trial")
     p.add_argument("--dumbbell-trace", help="a saved dumbbell trace instead of a new trial")
+    p.add_argument("--sliding-weight-trace", help="a saved sliding_weight trace instead of a new trial")
+    p.add_argument("--tasks", default="ball,dumbbell",
+                   help="the tasks whose replays to capture, comma-separated (default ball,dumbbell)")
     p.add_argument("--results", help="a results folder whose index.html to capture as results_page.png")
     p.add_argument("--max-kb", type=int, default=300, help="re-encode larger PNGs with a palette (default 300)")
     args = p.parse_args(argv)
+    traces = {"ball": args.ball_trace, "dumbbell": args.dumbbell_trace, "sliding_weight": args.sliding_weight_trace}
+    tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
+    unknown = [t for t in tasks if t not in traces]
+    if unknown:
+        print(f"error: --tasks: unknown task(s) {', '.join(unknown)}; choose from {', '.join(traces)}", file=sys.stderr)
+        return 2
     if find_chromium() is None:
         print("error: no Chromium found (apt-get install chromium, or set $CHROMIUM)", file=sys.stderr)
         return 2
@@ -83,7 +97,8 @@ def _main(argv) -> int:
     out.mkdir(parents=True, exist_ok=True)
     report = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for task, given in (("ball", args.ball_trace), ("dumbbell", args.dumbbell_trace)):
+        for task in tasks:
+            given = traces[task]
             if given:
                 trace, config, title = load_trace(given), run_config_path(given), Path(given).stem
             else:
