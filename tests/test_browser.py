@@ -127,6 +127,36 @@ def test_dumbbell_replay_draws_the_arm_and_both_balls(tmp_path):
     assert shot["visible"], shot
 
 
+def test_sliding_weight_replay_draws_the_weight_where_the_trace_has_it(tmp_path):
+    # The readout's weight position, as the browser rendered it, against the trace's shift
+    # at that time.
+    from drake_tactile.config import ExperimentConfig
+    from drake_tactile.tasks import task_spec
+    from drake_tactile.resolve import resolve
+    from drake_tactile.trials import run_test_trial
+    from drake_tactile.replay import write_replay
+    from drake_tactile.strategies import Models
+
+    config = resolve(ExperimentConfig(task="sliding_weight", test_steps=STEPS))
+    _, trace = run_test_trial(config, Models(), "pid_low_gain", config.test_trajectories[0], 0)
+    page = write_replay(trace, config, tmp_path / "sliding_weight.html", title="sliding weight test")
+    shot = replay_screenshot(page, tmp_path / "replay_sliding_weight_short.png", t=0.15)
+    _keep(shot["png"])
+    assert shot["visible"], shot
+    dom = dump_dom(f"{page}#t=0.15", virtual_time_ms=8000)
+    m = re.search(r'<div id="replay-readout"[^>]*>(.*?)</div>', dom, re.S)
+    assert m, "no readout in the rendered page"
+    got = re.search(r"weight at (\d+) mm", html.unescape(re.sub(r"<[^>]+>", "", m.group(1))))
+    assert got, m.group(1)
+    # The frame shown is the replay's (50 frames a second) nearest 0.15 s: the weight's
+    # position at a sample within one frame of it, rounded to the mm.
+    travel = task_spec("sliding_weight").distribution.travel  # the shift is its fraction of the rod
+    near = np.abs(trace["t"][:len(trace["shift"])] - 0.15) <= 1 / 50
+    mm = trace["shift"][near] * travel * 1e3
+    assert mm.min() > 0
+    assert mm.min() - 0.5 <= float(got.group(1)) <= mm.max() + 0.5, (got.group(1), mm.min(), mm.max())
+
+
 def test_results_page_shows_tables_figures_diagrams_and_replays(ball_run, tmp_path):
     import json
 
