@@ -436,8 +436,13 @@ def probe_nan_data(P: Probes):
 
     import numpy as np
 
-    _quick_run(P)
-    files = sorted((P.clone / ".cache" / "data").glob("ball_m0.0050_*.npz"))
+    # A cache of its own, so that every recording in it is one this command reads.
+    env = dict(P.env, DRAKE_TACTILE_CACHE=str(P.scratch / "nan_cache"))
+    cmd = f"{P.tool('run_diagram')} --task ball --quick --strategies pid_low_gain,dynamics"
+    code, err, _ = P.run(f"{cmd} --out {P.scratch}/out_nan_first", env=env)
+    if code != 0:
+        return ("torques x 1e200 in a cached recording", code, last_line(err), False, "the first run failed")
+    files = sorted((P.scratch / "nan_cache" / "data").glob("ball_m0.0050_*.npz"))
     if not files:
         return ("torques x 1e200 in a cached recording", "-", "", False, "no cached recording")
     path = files[0]
@@ -453,8 +458,7 @@ def probe_nan_data(P: Probes):
     path.with_suffix(".json").write_text(json.dumps(meta))
     runs = []
     for k in range(2):
-        runs.append(P.run(f"{P.tool('run_diagram')} --task ball --quick --strategies pid_low_gain,dynamics "
-                          f"--out {P.scratch}/out_nan{k}"))
+        runs.append(P.run(f"{cmd} --out {P.scratch}/out_nan{k}", env=env))
     (c1, e1, _), (c2, e2, _) = runs
     named = next((ln.strip() for ln in e1.splitlines() if path.name in ln and "again" in ln), "")
     redone = [ln.strip() for ln in e2.splitlines() if "unusable" in ln or "again" in ln or "retrain" in ln]
