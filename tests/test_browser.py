@@ -67,6 +67,21 @@ def _keep(png: Path) -> None:
         shutil.copy(png, Path(keep) / png.name)
 
 
+def _readout_at(page: Path, t: float) -> str:
+    """The overlay's readout text as the browser rendered it after opening ``page`` at
+    ``#t=t``. The page seeks once Meshcat has loaded the animation, which on a loaded machine
+    can take longer than the first dump's budget of virtual time: a readout still at t 0 is
+    dumped again with more (the readout's time is asserted by the callers)."""
+    for budget_ms in (8000, 20000, 40000):
+        dom = dump_dom(f"{page}#t={t}", virtual_time_ms=budget_ms)
+        m = re.search(r'<div id="replay-readout"[^>]*>(.*?)</div>', dom, re.S)
+        assert m, "no readout in the rendered page"
+        text = html.unescape(re.sub(r"<[^>]+>", "", m.group(1)))
+        if not text.startswith("t 0.00 s"):
+            break
+    return text
+
+
 @pytest.fixture(scope="module")
 def ball_run(tmp_path_factory):
     """A real (short) run of the experiment with replays and the results page."""
@@ -98,10 +113,7 @@ def test_replay_opens_paused_at_the_requested_time(ball_run):
     # The overlay's readout, as the browser rendered it after seeking to t = 0.1 s, against
     # the saved trace's sample at that time.
     page = ball_run / "replays" / "pid_low_gain_traj1_trial0.html"
-    dom = dump_dom(f"{page}#t=0.1", virtual_time_ms=8000)
-    m = re.search(r'<div id="replay-readout"[^>]*>(.*?)</div>', dom, re.S)
-    assert m, "no readout in the rendered page"
-    text = html.unescape(re.sub(r"<[^>]+>", "", m.group(1)))
+    text = _readout_at(page, 0.1)
     got = re.match(r"t ([\d.]+) s · mass ([\d.]+) · hand error ([\d.]+) mm", text)
     assert got, text
     with np.load(ball_run / "traces" / "pid_low_gain_traj1_trial0.npz") as d:
@@ -143,11 +155,10 @@ def test_sliding_weight_replay_draws_the_weight_where_the_trace_has_it(tmp_path)
     shot = replay_screenshot(page, tmp_path / "replay_sliding_weight_short.png", t=0.15)
     _keep(shot["png"])
     assert shot["visible"], shot
-    dom = dump_dom(f"{page}#t=0.15", virtual_time_ms=8000)
-    m = re.search(r'<div id="replay-readout"[^>]*>(.*?)</div>', dom, re.S)
-    assert m, "no readout in the rendered page"
-    got = re.search(r"weight at (\d+) mm", html.unescape(re.sub(r"<[^>]+>", "", m.group(1))))
-    assert got, m.group(1)
+    text = _readout_at(page, 0.15)
+    assert text.startswith("t 0.1"), text  # the frame nearest 0.15 s (0.14 or 0.16)
+    got = re.search(r"weight at (\d+) mm", text)
+    assert got, text
     # The frame shown is the replay's (50 frames a second) nearest 0.15 s: the weight's
     # position at a sample within one frame of it, rounded to the mm.
     travel = task_spec("sliding_weight").distribution.travel  # the shift is its fraction of the rod
