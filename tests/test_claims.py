@@ -291,3 +291,31 @@ def test_c7_single_mass_inference_fails_by_the_ratio_where_touch_and_inertial_tr
     lacking = _moving()
     lacking["trials"] = [r for r in lacking["trials"] if r["strategy"] != "inertial"]
     assert _verdicts(lacking)["C7s"] == "not measured"
+
+
+def test_compare_verdicts_sets_two_blocks_side_by_side(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tool = Path(__file__).resolve().parent.parent / "experiments" / "compare_verdicts.py"
+    head = "| claim | ideal sensing | realistic sensing |\n| --- | --- | --- |\n"
+    old = tmp_path / "old.md"
+    old.write_text("intro\n<!-- results:begin -->\n" + head +
+                   "| C1: both | ball: **pass** (why) | ball: **fail** (why) |\n"
+                   "| C6: pushes | ball: **fail** (a)<br>dumbbell: **not measured** (b) | |\n<!-- results:end -->\n")
+    new = tmp_path / "new.md"
+    new.write_text("<!-- results:begin -->\n" + head +
+                   "| C1: both | ball: **pass** (other why) | ball: **fail** (x) |\n"
+                   "| C6: pushes | ball: **fail** (a)<br>dumbbell: **pass** (b) | |\n"
+                   "| C7: moving | sliding_weight: **fail** (c) | sliding_weight: **fail** (d) |\n<!-- results:end -->\n")
+    r = subprocess.run([sys.executable, str(tool), str(old), str(new), "--labels", "before,after"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    rows = r.stdout.strip().splitlines()
+    assert rows[0] == "| claim | before | after | changed |"
+    assert rows[2] == "| C1 | ball pass / ball fail | ball pass / ball fail | no |"  # the reasons do not count
+    assert rows[3] == "| C6 | ball fail; dumbbell not measured / - | ball fail; dumbbell pass / - | yes |"
+    assert rows[4] == "| C7 | (not in it) | sliding_weight fail / sliding_weight fail | yes |"
+    bad = subprocess.run([sys.executable, str(tool), str(old), str(tmp_path / "none.md")], capture_output=True, text=True)
+    assert bad.returncode == 2 and "no such file" in bad.stderr and "Traceback" not in bad.stderr
