@@ -7,7 +7,8 @@
 Reads the block between ``<!-- results:begin -->`` and ``<!-- results:end -->`` of each file
 (experiments/claims_table.py --write-readme writes it) and prints one markdown row a claim of
 the second: each sensing and protocol column's verdicts per task (ideal / ideal, paper's
-protocol / realistic / realistic, paper's protocol), and whether any changed. Exit codes:
+protocol / realistic / realistic, paper's protocol), and whether a verdict of a task both
+blocks have changed. Exit codes:
 drake_tactile/cli.py.
 """
 
@@ -38,13 +39,31 @@ def block_verdicts(text: str, name: str = "the file") -> dict[str, list[str]]:
     return out
 
 
+def _by_task(column: str) -> dict[str, str]:
+    return dict(entry.split(" ", 1) for entry in column.split("; ") if entry)
+
+
+def changed(before: list[str], after: list[str]) -> str:
+    """'no', 'yes' (a verdict of a task both have differs), or 'no (new: TASKS)' where the
+    second adds tasks and agrees on the rest."""
+    added: set[str] = set()
+    for col_a, col_b in zip(before, after):
+        a, b = _by_task(col_a), _by_task(col_b)
+        if any(a[t] != b[t] for t in a.keys() & b.keys()) or a.keys() - b.keys():
+            return "yes"
+        added |= b.keys() - a.keys()
+    if len(before) != len(after):
+        return "yes"
+    return f"no (new: {', '.join(sorted(added))})" if added else "no"
+
+
 def table(old: dict, new: dict, labels=("first", "second")) -> str:
     rows = [f"| claim | {labels[0]} | {labels[1]} | changed |", "| --- | --- | --- | --- |"]
+    show = lambda c: " / ".join(x or "-" for x in c)
     for cid, cols in new.items():
         before = old.get(cid)
-        show = lambda c: " / ".join(x or "-" for x in c)
         rows.append(f"| {cid} | {show(before) if before else '(not in it)'} | {show(cols)} | "
-                    f"{'no' if before == cols else 'yes'} |")
+                    f"{changed(before, cols) if before else 'new claim'} |")
     return "\n".join(rows)
 
 

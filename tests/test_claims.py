@@ -316,6 +316,12 @@ def test_compare_verdicts_sets_two_blocks_side_by_side(tmp_path):
     assert rows[0] == "| claim | before | after | changed |"
     assert rows[2] == "| C1 | ball pass / ball fail | ball pass / ball fail | no |"  # the reasons do not count
     assert rows[3] == "| C6 | ball fail; dumbbell not measured / - | ball fail; dumbbell pass / - | yes |"
-    assert rows[4] == "| C7 | (not in it) | sliding_weight fail / sliding_weight fail | yes |"
+    assert rows[4] == "| C7 | (not in it) | sliding_weight fail / sliding_weight fail | new claim |"
+    # a task the second block adds is not a change of the verdicts both have
+    added = tmp_path / "added.md"
+    added.write_text(old.read_text().replace("dumbbell: **not measured** (b)",
+                                             "dumbbell: **not measured** (b)<br>sliding_weight: **not measured** (c)"))
+    r = subprocess.run([sys.executable, str(tool), str(old), str(added)], capture_output=True, text=True)
+    assert r.stdout.strip().splitlines()[3].endswith("| no (new: sliding_weight) |")
     bad = subprocess.run([sys.executable, str(tool), str(old), str(tmp_path / "none.md")], capture_output=True, text=True)
     assert bad.returncode == 2 and "no such file" in bad.stderr and "Traceback" not in bad.stderr
