@@ -1,18 +1,18 @@
 #!/usr/bin/env python3
-"""Screenshots of a ball replay, a dumbbell replay (mid-swing), a sliding-weight replay (the
-weight half way out) and a results page, taken in headless Chromium with the same functions
+"""Screenshots of a ball replay, a dumbbell replay (mid-swing), any registered task's replay
+and a results page, taken in headless Chromium with the same functions
 as tests/test_browser.py (and the same not-blank check).
 
     python experiments/screenshots.py --out docs --results results/ball
     python experiments/screenshots.py --out docs --strategy tactile --results results/ball
-    python experiments/screenshots.py --out docs --tasks sliding_weight \
-        --sliding-weight-trace results/sliding_weight/traces/tactile_traj0.95_trial0.npz
+    python experiments/screenshots.py --out docs --tasks TASK --trace TASK=results/TASK/traces/T.npz
 
 Each replay is of one full test trial (the task's last test trajectory, trial 0) of
 ``--strategy``, run here (its learned maps come from the cache, or are trained), unless
-``--ball-trace`` / ``--dumbbell-trace`` give a saved trace of a results folder. The ball is
-shown at the moment of its largest hand error, the dumbbell when its bar is swung
-furthest from where it started hanging. Prints each replay's size and the time to write
+``--ball-trace`` / ``--dumbbell-trace`` / ``--trace TASK=PATH`` give a saved trace of a results
+folder. The ball is shown at the moment of its largest hand error, the dumbbell when its bar
+is swung furthest from where it started hanging, an object whose mass distribution moves
+half way along its travel. Prints each replay's size and the time to write
 it; the last line is JSON.
 """
 
@@ -45,14 +45,15 @@ def _trial(task: str, strategy: str):
 
 
 def _moment(task: str, trace: dict) -> float:
-    """The time shown: the ball's largest hand error; the dumbbell's widest swing away from
-    its starting (hanging) angle during the motion; the sliding weight half way out."""
+    """The time shown: an object whose mass distribution moves (a trace with ``shift``) half
+    way along its travel; a swinging one (``hinge``) at its widest swing away from its
+    starting (hanging) angle during the motion; otherwise the largest hand error."""
     t = trace["t"]
-    if task == "ball":
-        return float(t[np.argmax(np.linalg.norm(trace["p"] - trace["p_d"], axis=1))])
-    if task == "sliding_weight":
+    if "shift" in trace:
         shift = np.asarray(trace["shift"], dtype=float)
         return float(t[:len(shift)][np.argmin(np.abs(shift - 0.5 * shift.max()))])
+    if "hinge" not in trace:
+        return float(t[np.argmax(np.linalg.norm(trace["p"] - trace["p_d"], axis=1))])
     moving = t <= 5.0
     return float(t[moving][np.argmax(np.abs(trace["hinge"][moving] - trace["hinge"][0]))])
 
@@ -77,13 +78,23 @@ def _main(argv) -> int:
     p.add_argument("--strategy", default="pid_low_gain", help="strategy of the replayed trials (default pid_low_gain)")
     p.add_argument("--ball-trace", help="a saved ball trace (traces/*.npz of a results folder) instead of a new trial")
     p.add_argument("--dumbbell-trace", help="a saved dumbbell trace instead of a new trial")
-    p.add_argument("--sliding-weight-trace", help="a saved sliding_weight trace instead of a new trial")
+    p.add_argument("--trace", action="append", default=[], metavar="TASK=PATH",
+                   help="a saved trace of any registered task instead of a new trial (repeatable)")
     p.add_argument("--tasks", default="ball,dumbbell",
                    help="the tasks whose replays to capture, comma-separated (default ball,dumbbell)")
     p.add_argument("--results", help="a results folder whose index.html to capture as results_page.png")
     p.add_argument("--max-kb", type=int, default=300, help="re-encode larger PNGs with a palette (default 300)")
     args = p.parse_args(argv)
-    traces = {"ball": args.ball_trace, "dumbbell": args.dumbbell_trace, "sliding_weight": args.sliding_weight_trace}
+    from drake_tactile.tasks import task_names
+
+    traces = dict.fromkeys(task_names())
+    traces.update(ball=args.ball_trace, dumbbell=args.dumbbell_trace)
+    for given in args.trace:
+        task, sep, path = given.partition("=")
+        if not sep or task not in traces or not path:
+            print(f"error: --trace {given!r}: expected TASK=PATH with TASK one of {', '.join(traces)}", file=sys.stderr)
+            return 2
+        traces[task] = path
     tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
     unknown = [t for t in tasks if t not in traces]
     if unknown:
