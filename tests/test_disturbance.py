@@ -20,7 +20,7 @@ F = np.array([0.0, 0.0, -0.6])
 
 def _config(push: bool) -> ExperimentConfig:
     cfg = ExperimentConfig(task="ball", strategies=["fixed_mass"], test_trajectories=[1.0], trials=1, test_steps=400)
-    cfg.data.max_steps = 800
+    cfg.data.max_steps = 400  # the recordings of --quick (cli.QUICK), shared with the end-to-end ball run
     for p in (cfg.learning.torque, cfg.learning.sensor):
         p.n_epochs = 1
     if push:

@@ -89,7 +89,9 @@ def _quick_config(init_D):
     from drake_tactile.resolve import resolve
 
     cfg = ExperimentConfig(task="ball", strategies=["dynamics", "direct"], test_steps=400)
-    cfg.data.max_steps = 800
+    # the recordings of --quick (cli.QUICK), which the end-to-end ball run shares
+    cfg.data.max_steps = 400
+    cfg.learning.direct_masses = [0.005, 0.02, 0.04, 0.06]
     for params in (cfg.learning.torque, cfg.learning.sensor, cfg.learning.direct):
         params.n_epochs = 1
     cfg.learning.direct.init_D = init_D  # a key of its own: trained here, not found cached
