@@ -124,37 +124,34 @@ def test_replay_opens_paused_at_the_requested_time(ball_run):
     assert float(got.group(3)) == pytest.approx(err_mm, abs=6e-3)
 
 
-def test_dumbbell_replay_draws_the_arm_and_both_balls(tmp_path):
+def _short_replay_shown(task: str, tmp_path: Path, t: float = 0.15):
+    """(page, trace) of a short pid_low_gain trial of ``task``, its replay written and its
+    screenshot at ``t`` asserted visible (the 3-D view drew the arm and the object)."""
     from drake_tactile.config import ExperimentConfig
     from drake_tactile.resolve import resolve
     from drake_tactile.trials import run_test_trial
     from drake_tactile.replay import write_replay
     from drake_tactile.strategies import Models
 
-    config = resolve(ExperimentConfig(task="dumbbell", test_steps=STEPS))
+    config = resolve(ExperimentConfig(task=task, test_steps=STEPS))
     _, trace = run_test_trial(config, Models(), "pid_low_gain", config.test_trajectories[0], 0)
-    page = write_replay(trace, config, tmp_path / "dumbbell.html", title="dumbbell test")
-    shot = replay_screenshot(page, tmp_path / "replay_dumbbell_short.png", t=0.15)
+    page = write_replay(trace, config, tmp_path / f"{task}.html", title=f"{task} test")
+    shot = replay_screenshot(page, tmp_path / f"replay_{task}_short.png", t=t)
     _keep(shot["png"])
     assert shot["visible"], shot
+    return page, trace
+
+
+def test_dumbbell_replay_draws_the_arm_and_both_balls(tmp_path):
+    _short_replay_shown("dumbbell", tmp_path)
 
 
 def test_sliding_weight_replay_draws_the_weight_where_the_trace_has_it(tmp_path):
     # The readout's weight position, as the browser rendered it, against the trace's shift
     # at that time.
-    from drake_tactile.config import ExperimentConfig
     from drake_tactile.tasks import task_spec
-    from drake_tactile.resolve import resolve
-    from drake_tactile.trials import run_test_trial
-    from drake_tactile.replay import write_replay
-    from drake_tactile.strategies import Models
 
-    config = resolve(ExperimentConfig(task="sliding_weight", test_steps=STEPS))
-    _, trace = run_test_trial(config, Models(), "pid_low_gain", config.test_trajectories[0], 0)
-    page = write_replay(trace, config, tmp_path / "sliding_weight.html", title="sliding weight test")
-    shot = replay_screenshot(page, tmp_path / "replay_sliding_weight_short.png", t=0.15)
-    _keep(shot["png"])
-    assert shot["visible"], shot
+    page, trace = _short_replay_shown("sliding_weight", tmp_path)
     text = _readout_at(page, 0.15)
     assert text.startswith("t 0.1"), text  # the frame nearest 0.15 s (0.14 or 0.16)
     got = re.search(r"weight at (\d+) mm", text)
