@@ -1,7 +1,15 @@
 """The test rig: one strategy's closed-loop diagram around the station (the skeleton in
 drake_tactile/strategies.py's docstring), built by :func:`build_rig` and started for each
 trial by :func:`reset_rig`. Data collection uses the same rig (the low-gain PID,
-drake_tactile/data.py), so training and test trials see one robot built one way."""
+drake_tactile/data.py), so training and test trials see one robot built one way.
+
+A batch (:func:`build_batch_rig`, started by :func:`reset_batch`): K trials of one strategy
+in one diagram and one ``Simulator``, around one station whose plant holds K copies of the
+robot (drake_tactile/station.py's :func:`~drake_tactile.station.make_stations`). Each trial
+is a *lane*: its own trajectory source, controller, strategy systems and loggers (named
+``trial<k>/...``) on its copy's ports, so any mix of trajectories, seeds, mass schedules and
+pushes runs together, and the per-step costs of the simulator and the plant are paid once
+for all K. A batch of one is :func:`build_rig`'s diagram itself."""
 
 from __future__ import annotations
 
@@ -13,9 +21,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_tactile.config import ExperimentConfig
+from drake_tactile.config import ExperimentConfig, dump_config
 from drake_tactile.pid import set_pid_integral
-from drake_tactile.station import Station, make_station
+from drake_tactile.station import Station, make_stations
 from drake_tactile.strategies import BuildContext, Models, StrategyParts, check_strategy
 from drake_tactile.systems.composite import add_composite_controller
 from drake_tactile.trajectories import JointTrajectory
@@ -29,6 +37,7 @@ class Rig:
     strategy: str
     diagram: object
     simulator: Simulator
+    """The diagram and simulator (a batch's lanes share them)."""
     station: Station
     jt: JointTrajectory
     loggers: dict
@@ -68,20 +77,69 @@ def disturbance_trajectory(config: ExperimentConfig) -> PiecewisePolynomial:
     return PiecewisePolynomial.ZeroOrderHold(breaks, np.hstack(values))
 
 
+@dataclass
+class BatchRig:
+    """K lanes (one :class:`Rig` each: its station view, trajectory, loggers, controller and
+    strategy parts) sharing one diagram and simulator (module docstring)."""
+
+    strategy: str
+    diagram: object
+    simulator: Simulator
+    lanes: list
+
+    def __len__(self) -> int:
+        return len(self.lanes)
+
+
 def build_rig(strategy_name: str, config: ExperimentConfig, jt: JointTrajectory, models: Models,
-                   log_ports=()) -> Rig:
+              log_ports=()) -> Rig:
     """The closed-loop test diagram of ``strategy_name`` on trajectory ``jt`` (module
     docstring); ``config`` is the resolved experiment config. ``log_ports``: further station
     output ports to log every step, each under its port name in ``loggers``."""
+    return build_batch_rig(strategy_name, [config], [jt], models, log_ports).lanes[0]
+
+
+def build_batch_rig(strategy_name: str, configs: list, jts: list, models: Models, log_ports=()) -> BatchRig:
+    """K = len(jts) lanes of ``strategy_name`` in one diagram (module docstring): lane k
+    runs trajectory ``jts[k]`` under ``configs[k]`` (resolved configs that may differ in what
+    a trial is, e.g. the mass schedule or a push, but not in the robot: their ``scene`` and
+    ``sensing`` must be equal, as must their control settings, one strategy's systems)."""
+    configs, jts = list(configs), list(jts)
+    if not jts or len(configs) != len(jts):
+        raise ValueError(f"a batch needs one config per trajectory and at least one lane "
+                         f"({len(configs)} configs, {len(jts)} trajectories)")
+    shared = [(dump_config(c.scene), dump_config(c.sensing), dump_config(c.control), dump_config(c.pid), c.task)
+              for c in configs]
+    if any(k != shared[0] for k in shared[1:]):
+        raise ValueError("the lanes of a batch must share the task, scene, sensing, control and PID settings")
+    config = configs[0]
     spec = check_strategy(strategy_name, config.task)
     missing = [m for m in spec.needs if getattr(models, m) is None]
     if missing:
         raise ValueError(f"strategy {strategy_name!r} needs trained models: {', '.join(missing)}")
-    dt = config.scene.time_step
     builder = DiagramBuilder()
-    station = make_station(builder, config.scene, config.sensing)
-    n = station.n_joints
+    stations = make_stations(builder, config.scene, config.sensing, len(jts))
+    lanes = []
+    for k, (station, cfg, jt) in enumerate(zip(stations, configs, jts)):
+        first = len(builder.GetSystems())
+        lane = _add_lane(builder, station, spec, strategy_name, cfg, jt, models, log_ports)
+        if len(jts) > 1:
+            for system in builder.GetSystems()[first:]:
+                system.set_name(station.prefix + system.get_name())
+        lanes.append(lane)
+    diagram = builder.Build()
+    diagram.set_name(f"{config.task}_{strategy_name}" + ("" if len(jts) == 1 else f"_x{len(jts)}"))
+    simulator = Simulator(diagram)
+    for lane in lanes:
+        lane.diagram, lane.simulator = diagram, simulator
+    return BatchRig(strategy_name, diagram, simulator, lanes)
 
+
+def _add_lane(builder, station, spec, strategy_name, config, jt, models, log_ports) -> Rig:
+    """One trial's systems around ``station`` (a station view): the plan, the controller, the
+    strategy's systems and the loggers."""
+    dt = config.scene.time_step
+    n = station.n_joints
     desired = builder.AddNamedSystem("desired", TrajectorySource(jt.traj, output_derivative_order=2))
     desired_qv = builder.AddNamedSystem("desired_state", Demultiplexer([2 * n, n]))
     builder.Connect(desired.get_output_port(), desired_qv.get_input_port())
@@ -118,9 +176,7 @@ def build_rig(strategy_name: str, config: ExperimentConfig, jt: JointTrajectory,
         loggers[name] = LogVectorOutput(port, builder, dt)
     for name, logger in loggers.items():
         logger.set_name("log_" + name.replace(".", "_"))
-    diagram = builder.Build()
-    diagram.set_name(f"{config.task}_{strategy_name}")
-    return Rig(strategy_name, diagram, Simulator(diagram), station, jt, loggers, composite, parts, x_desired)
+    return Rig(strategy_name, None, None, station, jt, loggers, composite, parts, x_desired)
 
 
 def reset_rig(rig: Rig, config: ExperimentConfig, mass: float, seed: int, shift: float = 0.0,
@@ -130,15 +186,34 @@ def reset_rig(rig: Rig, config: ExperimentConfig, mass: float, seed: int, shift:
     sensors latched and seeded from ``seed``), a low-gain PID's integral holding the arm,
     the strategy's own reset (e.g. the Kalman prior), the logs cleared. Returns the
     holding torque."""
-    context = rig.simulator.get_mutable_context()
+    if rig.station.copies != 1:
+        raise ValueError("reset_rig starts a single rig; a batch's lanes start together (reset_batch)")
+    return reset_batch(BatchRig(rig.strategy, rig.diagram, rig.simulator, [rig]), [config], [mass], [seed],
+                       [shift], [hinge_offset])[0]
+
+
+def reset_batch(batch: BatchRig, configs: list, masses, seeds, shifts=None, hinge_offsets=None) -> list:
+    """:func:`reset_rig` for every lane of ``batch`` (lane k at ``masses[k]``, seeded
+    ``seeds[k]``, its weight at ``shifts[k]``, its hinge ``hinge_offsets[k]`` off): the
+    shared context to its defaults once, then each lane's station copy, controller, strategy
+    and logs, and one ``Simulator.Initialize``. Returns each lane's holding torque."""
+    k = len(batch.lanes)
+    shifts = [0.0] * k if shifts is None else list(shifts)
+    hinge_offsets = [0.0] * k if hinge_offsets is None else list(hinge_offsets)
+    if not (len(configs) == len(masses) == len(seeds) == len(shifts) == len(hinge_offsets) == k):
+        raise ValueError(f"reset_batch needs one config, mass, seed, shift and hinge offset per lane ({k})")
+    context = batch.simulator.get_mutable_context()
     context.SetTime(0.0)
-    rig.diagram.SetDefaultContext(context)
-    tau_hold = rig.station.reset(context, rig.jt.q0(), mass, seed, shift, hinge_offset)
-    if rig.composite.pid is not None:
-        set_pid_integral(rig.composite.pid, rig.composite.pid.GetMyMutableContextFromRoot(context), tau_hold)
-    if rig.parts.reset is not None:
-        rig.parts.reset(context, config)
-    for logger in rig.loggers.values():
-        logger.FindMutableLog(context).Clear()
-    rig.simulator.Initialize()
-    return tau_hold
+    batch.diagram.SetDefaultContext(context)
+    holds = []
+    for rig, config, mass, seed, shift, offset in zip(batch.lanes, configs, masses, seeds, shifts, hinge_offsets):
+        tau_hold = rig.station.reset(context, rig.jt.q0(), mass, seed, shift, offset, defaults=False)
+        if rig.composite.pid is not None:
+            set_pid_integral(rig.composite.pid, rig.composite.pid.GetMyMutableContextFromRoot(context), tau_hold)
+        if rig.parts.reset is not None:
+            rig.parts.reset(context, config)
+        for logger in rig.loggers.values():
+            logger.FindMutableLog(context).Clear()
+        holds.append(tau_hold)
+    batch.simulator.Initialize()
+    return holds

@@ -164,6 +164,11 @@ def _add_object_mount(plant: MultibodyPlant, gripper, obj, held_body: RigidBody)
     return joints
 
 
+COPY_SPACING_M = 3.0
+"""Distance between the bases of the copies of a batched scene (:func:`build_scenes`) along
+world x: the arm reaches ~1 m, so no geometry of one copy comes near another's."""
+
+
 def build_scene(builder: DiagramBuilder, config: SceneConfig | None = None) -> Scene:
     """Adds the plant and scene graph to ``builder`` and returns the scene's handles.
 
@@ -171,74 +176,160 @@ def build_scene(builder: DiagramBuilder, config: SceneConfig | None = None) -> S
     rest positions (an actuator whose desired state is unconnected is silently disarmed).
     The arm's actuation input port is left for the caller to connect.
     """
+    return build_scenes(builder, config, 1)[0]
+
+
+def build_scenes(builder: DiagramBuilder, config: SceneConfig | None = None, copies: int = 1) -> list[Scene]:
+    """:func:`build_scene` with ``copies`` copies of the robot and its object in one plant (a
+    batch of trials stepped together): copy k's models are scoped ``trial<k>::`` (k >= 1; copy
+    0's names are the single scene's), its base :data:`COPY_SPACING_M` k along world x, and
+    collisions between copies are filtered out. Returns one :class:`Scene` per copy, all
+    sharing the plant; copy 0's state indices are those of a single scene (checked), so a
+    copy's state, gathered in copy 0's order (:func:`copy_state_selector`), has the single
+    scene's layout."""
     config = config or SceneConfig()
+    copies = int(copies)
+    if copies < 1:
+        raise ValueError(f"a scene needs at least one copy, got {copies}")
     spec = task_spec(config.task)
     if not (config.pad_stiffness > 0 and config.pad_damping >= 0 and config.finger_preload > 0):
         raise ValueError("pad_stiffness and finger_preload must be > 0, pad_damping >= 0")
     plant, scene_graph = AddMultibodyPlant(plant_config(config), builder)
-    parser = Parser(plant)
-    (arm,) = parser.AddModelsFromString(_model_text(MODELS_DIR / "lwr3.sdf"), "sdf")
-    (gripper,) = parser.AddModelsFromString(_model_text(MODELS_DIR / "tactile_gripper.sdf"), "sdf")
+    texts = [_model_text(MODELS_DIR / "lwr3.sdf"), _model_text(MODELS_DIR / "tactile_gripper.sdf")]
     object_file = Path(spec.object_sdf) if Path(spec.object_sdf).is_absolute() else MODELS_DIR / spec.object_sdf
-    (obj,) = parser.AddModelsFromString(_model_text(object_file), "sdf")
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("lwr_link_0", arm), RigidTransform())
-    plant.WeldFrames(
-        plant.GetFrameByName("flange", arm), plant.GetFrameByName("gripper_palm", gripper), RigidTransform()
-    )
-    object_bodies = [plant.GetBodyByName(n, obj) for n in spec.object_bodies]
-    mount_joints = _add_object_mount(plant, gripper, obj, object_bodies[0])
+    texts.append(_model_text(object_file))
+    parts = []
+    for k in range(copies):
+        parser = Parser(plant) if k == 0 else Parser(plant, f"trial{k}")
+        (arm,), (gripper,), (obj,) = (parser.AddModelsFromString(t, "sdf") for t in texts)
+        base = RigidTransform() if k == 0 else RigidTransform([COPY_SPACING_M * k, 0.0, 0.0])
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("lwr_link_0", arm), base)
+        plant.WeldFrames(
+            plant.GetFrameByName("flange", arm), plant.GetFrameByName("gripper_palm", gripper), RigidTransform()
+        )
+        object_bodies = [plant.GetBodyByName(n, obj) for n in spec.object_bodies]
+        mount_joints = _add_object_mount(plant, gripper, obj, object_bodies[0])
+        parts.append((arm, gripper, obj, object_bodies, mount_joints))
 
-    pad_joints = [plant.GetJointByName(n + "_joint", gripper) for n in PAD_NAMES]
-    # Pad pushing directions: translation_axis() is expressed in the joint frames, which
-    # coincide with the pad link frames at q = 0; the parent-side frame's fixed pose in the
-    # palm takes the axis into the palm frame, and the grasp frame's pose into G.
-    R_PG = plant.GetFrameByName(GRASP_FRAME, gripper).GetFixedPoseInBodyFrame().rotation()
-    pad_axes_G = np.array(
-        [
-            R_PG.inverse().multiply(j.frame_on_parent().GetFixedPoseInBodyFrame().rotation().multiply(j.translation_axis()))
-            for j in pad_joints
-        ]
-    )
+    scenes = []
+    for arm, gripper, obj, object_bodies, mount_joints in parts:
+        pad_joints = [plant.GetJointByName(n + "_joint", gripper) for n in PAD_NAMES]
+        # Pad pushing directions: translation_axis() is expressed in the joint frames, which
+        # coincide with the pad link frames at q = 0; the parent-side frame's fixed pose in the
+        # palm takes the axis into the palm frame, and the grasp frame's pose into G.
+        R_PG = plant.GetFrameByName(GRASP_FRAME, gripper).GetFixedPoseInBodyFrame().rotation()
+        pad_axes_G = np.array(
+            [
+                R_PG.inverse().multiply(
+                    j.frame_on_parent().GetFixedPoseInBodyFrame().rotation().multiply(j.translation_axis()))
+                for j in pad_joints
+            ]
+        )
 
-    # Springs: PD actuators. Preload F_i is reached when the pad is pushed in by F_i/k_eff,
-    # k_eff = springs in series of the pad (kappa) and the point contact (k_c).
-    k_c = _combined_contact_stiffness(plant, scene_graph, pad_joints[0].child_body(), object_bodies[0])
-    k_eff = 1.0 / (1.0 / config.pad_stiffness + 1.0 / k_c)
-    preloads = np.array([2.0 * config.finger_preload] + [config.finger_preload] * 4)
-    pad_rest = preloads / k_eff
-    for j in pad_joints:
-        actuator = plant.GetJointActuatorByName(j.name(), gripper)
-        actuator.set_controller_gains(PdControllerGains(p=config.pad_stiffness, d=config.pad_damping))
-    hinge = plant.GetJointByName(spec.hinge, obj) if spec.hinge is not None else None
-    if config.hinge_damping != -1.0:
-        if hinge is None:
-            raise ValueError(f"scene.hinge_damping: the {config.task} task's object has no hinge")
-        hinge.set_default_damping(config.hinge_damping)
+        # Springs: PD actuators. Preload F_i is reached when the pad is pushed in by F_i/k_eff,
+        # k_eff = springs in series of the pad (kappa) and the point contact (k_c).
+        k_c = _combined_contact_stiffness(plant, scene_graph, pad_joints[0].child_body(), object_bodies[0])
+        k_eff = 1.0 / (1.0 / config.pad_stiffness + 1.0 / k_c)
+        preloads = np.array([2.0 * config.finger_preload] + [config.finger_preload] * 4)
+        pad_rest = preloads / k_eff
+        for j in pad_joints:
+            actuator = plant.GetJointActuatorByName(j.name(), gripper)
+            actuator.set_controller_gains(PdControllerGains(p=config.pad_stiffness, d=config.pad_damping))
+        hinge = plant.GetJointByName(spec.hinge, obj) if spec.hinge is not None else None
+        if config.hinge_damping != -1.0:
+            if hinge is None:
+                raise ValueError(f"scene.hinge_damping: the {config.task} task's object has no hinge")
+            hinge.set_default_damping(config.hinge_damping)
+        scenes.append(dict(arm=arm, gripper=gripper, obj=obj, object_bodies=object_bodies, mount_joints=mount_joints,
+                           pad_joints=pad_joints, pad_axes_G=pad_axes_G, pad_rest=pad_rest, hinge=hinge))
+    if copies > 1:
+        _filter_collisions_between_copies(plant, scene_graph, [(p[0], p[1], p[2]) for p in parts])
     plant.Finalize()
 
-    rest = builder.AddNamedSystem(
-        "pad_spring_rest", ConstantVectorSource(np.concatenate([pad_rest, np.zeros(len(PAD_NAMES))]))
-    )
-    builder.Connect(rest.get_output_port(), plant.get_desired_state_input_port(gripper))
+    out = []
+    for k, c in enumerate(scenes):
+        rest = builder.AddNamedSystem(
+            "pad_spring_rest" if k == 0 else f"trial{k}/pad_spring_rest",
+            ConstantVectorSource(np.concatenate([c["pad_rest"], np.zeros(len(PAD_NAMES))]))
+        )
+        builder.Connect(rest.get_output_port(), plant.get_desired_state_input_port(c["gripper"]))
+        out.append(Scene(
+            config=config,
+            plant=plant,
+            scene_graph=scene_graph,
+            arm=c["arm"],
+            gripper=c["gripper"],
+            object=c["obj"],
+            arm_joints=[plant.GetJointByName(n, c["arm"]) for n in ARM_JOINTS],
+            pad_joints=c["pad_joints"],
+            mount_joints=c["mount_joints"],
+            object_bodies=c["object_bodies"],
+            hinge=c["hinge"],
+            ee_body=plant.GetBodyByName("lwr_link_7", c["arm"]),
+            pad_rest=c["pad_rest"],
+            pad_axes_G=c["pad_axes_G"],
+            distribution=spec.distribution,
+        ))
+    if copies > 1:
+        _check_copy_layout(out)
+    return out
 
-    scene = Scene(
-        config=config,
-        plant=plant,
-        scene_graph=scene_graph,
-        arm=arm,
-        gripper=gripper,
-        object=obj,
-        arm_joints=[plant.GetJointByName(n, arm) for n in ARM_JOINTS],
-        pad_joints=pad_joints,
-        mount_joints=mount_joints,
-        object_bodies=object_bodies,
-        hinge=hinge,
-        ee_body=plant.GetBodyByName("lwr_link_7", arm),
-        pad_rest=pad_rest,
-        pad_axes_G=pad_axes_G,
-        distribution=spec.distribution,
-    )
-    return scene
+
+def _filter_collisions_between_copies(plant: MultibodyPlant, scene_graph: SceneGraph, instances) -> None:
+    """No contact between the geometries of different copies (their bases are far apart as
+    well: the broad phase finds no pair between them)."""
+    from pydrake.geometry import CollisionFilterDeclaration
+
+    sets = [plant.CollectRegisteredGeometries([plant.get_body(b) for mi in group for b in plant.GetBodyIndices(mi)])
+            for group in instances]
+    manager = scene_graph.collision_filter_manager()
+    for i in range(len(sets)):
+        for j in range(i + 1, len(sets)):
+            manager.Apply(CollisionFilterDeclaration().ExcludeBetween(sets[i], sets[j]))
+
+
+def _joints_of(scene: Scene) -> list:
+    plant = scene.plant
+    return [plant.get_joint(j) for mi in (scene.arm, scene.gripper, scene.object) for j in plant.GetJointIndices(mi)]
+
+
+def _check_copy_layout(scenes: list[Scene]) -> None:
+    """Copy 0 of a batched plant must hold the first num_positions / num_velocities of the
+    plant in a single scene's order: its joints' indices are then those of a single scene."""
+    plant = scenes[0].plant
+    nq, nv = plant.num_positions() // len(scenes), plant.num_velocities() // len(scenes)
+    if nq * len(scenes) != plant.num_positions() or nv * len(scenes) != plant.num_velocities():
+        raise RuntimeError("the copies of a batched scene do not have equal state sizes")
+    q0 = sorted(i for j in _joints_of(scenes[0]) for i in range(j.position_start(), j.position_start() + j.num_positions()))
+    v0 = sorted(i for j in _joints_of(scenes[0]) for i in range(j.velocity_start(), j.velocity_start() + j.num_velocities()))
+    if q0 != list(range(nq)) or v0 != list(range(nv)):
+        raise RuntimeError("copy 0 of a batched plant does not occupy the plant's first state indices")
+
+
+def copy_state_indices(scene: Scene, reference: Scene) -> np.ndarray:
+    """For each entry of ``reference``'s (copy 0's) plant state [q; v], the index of the same
+    joint coordinate of ``scene``'s copy in the plant state: ``x[idx]`` is that copy's state
+    in a single scene's layout."""
+    plant = scene.plant
+    nq = plant.num_positions()
+    by_name = {j.name(): j for j in _joints_of(scene)}
+    n_ref_q, n_ref_v = len(_range_q(reference)), len(_range_v(reference))
+    idx = np.empty(n_ref_q + n_ref_v, dtype=int)
+    for j_ref in _joints_of(reference):
+        j = by_name[j_ref.name()]
+        for i in range(j_ref.num_positions()):
+            idx[j_ref.position_start() + i] = j.position_start() + i
+        for i in range(j_ref.num_velocities()):
+            idx[n_ref_q + j_ref.velocity_start() + i] = nq + j.velocity_start() + i
+    return idx
+
+
+def _range_q(scene: Scene) -> list:
+    return [i for j in _joints_of(scene) for i in range(j.position_start(), j.position_start() + j.num_positions())]
+
+
+def _range_v(scene: Scene) -> list:
+    return [i for j in _joints_of(scene) for i in range(j.velocity_start(), j.velocity_start() + j.num_velocities())]
 
 
 def _combined_contact_stiffness(plant: MultibodyPlant, scene_graph: SceneGraph, body_a, body_b) -> float:

@@ -71,3 +71,33 @@ def run_trial(
         if on_chunk is not None:
             on_chunk(k)
     return masses
+
+
+def run_batch(simulator: Simulator, stations: list, n_steps: list, mass_fns: list, shift_fns: list | None = None,
+              *, on_step: Callable[[int], None] | None = None) -> list:
+    """:func:`run_trial` for the K copies of a batched station (drake_tactile/rig.py's
+    :func:`~drake_tactile.rig.build_batch_rig`) in one simulator: before every step, each
+    copy's context (``mass_fns[k](j, t_j)``, and ``shift_fns[k]`` if given) is set, then one
+    ``AdvanceTo`` steps all copies. Runs to the longest ``n_steps``; a copy whose trial is
+    shorter holds its last step's context after its end (its logs there are not used).
+    ``on_step(j)`` after each step. Returns each copy's masses as set, shape (n_steps[k],)."""
+    k = len(stations)
+    shift_fns = [None] * k if shift_fns is None else list(shift_fns)
+    if not (len(n_steps) == len(mass_fns) == len(shift_fns) == k):
+        raise ValueError(f"run_batch needs n_steps, a mass and a shift schedule per copy ({k})")
+    if any(n < 0 for n in n_steps):
+        raise ValueError(f"n_steps must be >= 0, got {list(n_steps)}")
+    dt = stations[0].time_step
+    context = simulator.get_mutable_context()
+    t0 = context.get_time()
+    masses = [np.empty(n) for n in n_steps]
+    total = max(n_steps) if n_steps else 0
+    for j in range(total):
+        t = t0 + j * dt
+        for station, n, mass_fn, shift_fn, out in zip(stations, n_steps, mass_fns, shift_fns, masses):
+            if j < n:
+                out[j] = station.set_object_context(context, mass_fn(j, t), 0.0 if shift_fn is None else shift_fn(j, t))
+        simulator.AdvanceTo(t0 + (j + 1) * dt)
+        if on_step is not None:
+            on_step(j + 1)
+    return masses

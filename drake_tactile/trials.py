@@ -29,14 +29,15 @@ import numpy as np
 
 from drake_tactile.config import ExperimentConfig, SceneConfig, dump_config
 from drake_tactile.metrics import TAIL, mass_var_floor, mean_sd, push_metrics, trial_metrics
-from drake_tactile.simulation import run_trial
-from drake_tactile.rig import Rig, build_rig, reset_rig
+from drake_tactile.simulation import run_batch
+from drake_tactile.rig import BatchRig, Rig, build_batch_rig, build_rig, reset_batch
 from drake_tactile.strategies import REGISTRY, Models
 from drake_tactile.systems.oracle import OracleFeedforward
 from drake_tactile.tasks import task_spec
 from drake_tactile.trajectories import arm_kinematics, joint_trajectory, trajectory_label
 
-__all__ = ["TrialFailure", "trial_seed", "mass_schedule", "run_test_trial", "run_guarded_trial", "object_lost",
+__all__ = ["TrialFailure", "trial_seed", "mass_schedule", "run_test_trial", "run_test_batch", "run_guarded_trial",
+           "run_guarded_batch", "object_lost",
            "trace_name", "summarize", "summary_table", "SUMMARY_KEYS", "FIRST_UPDATE"]
 
 
@@ -78,24 +79,66 @@ def run_test_trial(config: ExperimentConfig, models: Models, strategy: str, traj
     """One closed-loop test trial; returns (metrics, traces). ``rig`` (a :func:`build_rig`
     of this strategy and trajectory) is reused when given: the station's noise is seeded per
     trial through the context, so one built diagram serves every trial."""
-    jt = rig.jt if rig is not None else joint_trajectory(config.task, trajectory, config.trajectory)
+    if rig is None:
+        batch = None
+    else:
+        batch = BatchRig(strategy, rig.diagram, rig.simulator, [rig])
+    (out,) = run_test_batch(config, models, strategy, [(trajectory, trial)], batch)
+    if isinstance(out, TrialFailure):
+        raise out
+    return out
+
+
+def _lane_plan(config: ExperimentConfig, jt):
     n_steps = jt.n_steps if config.test_steps <= 0 else min(jt.n_steps, config.test_steps)
     masses = mass_schedule(config, jt.n_steps)[:n_steps]
     shifts = shift_schedule(config, jt.n_steps)
-    shifts = None if shifts is None else shifts[:n_steps]
-    if rig is None:
-        rig = build_rig(strategy, config, jt, models)
-    reset_rig(rig, config, masses[0], trial_seed(config, trial), 0.0 if shifts is None else shifts[0],
-              np.radians(config.disturbance.hinge_offset_deg))
-    offset = float(np.linalg.norm(rig.scene.object_displacement(rig.station.plant_context(rig.simulator.get_context()))))
-    if not offset < config.control.object_loss_m:
-        raise TrialFailure(f"object not held after settling: {offset * 1e3:.1f} mm from the grasp centre "
-                           f"(bound {config.control.object_loss_m * 1e3:.1f} mm; mass {masses[0]:g})")
+    return n_steps, masses, None if shifts is None else shifts[:n_steps]
+
+
+def run_test_batch(config: ExperimentConfig, models: Models, strategy: str, jobs: list,
+                   batch: BatchRig | None = None) -> list:
+    """The test trials ``jobs`` ([(trajectory, trial)], K of them) of ``strategy`` stepped
+    together in one batched rig (drake_tactile/rig.py; ``batch``, a :func:`build_batch_rig`
+    of these trajectories, is reused when given). Returns per job its (metrics, traces), or
+    the :class:`TrialFailure` of a trial whose object is not held after settling (its copy
+    still runs with the others; its results are not scored). ``wall_s`` of a trial is the
+    batch's wall time; ``us_per_step`` the batch's wall time over all its trials' steps (a
+    trial-step's share), with ``batch`` the number of trials stepped together."""
+    jobs = [(float(tr), int(k)) for tr, k in jobs]
+    if batch is None:
+        jts = [joint_trajectory(config.task, tr, config.trajectory) for tr, _ in jobs]
+        batch = build_batch_rig(strategy, [config] * len(jobs), jts, models)
+    if len(batch.lanes) != len(jobs):
+        raise ValueError(f"a batch of {len(batch.lanes)} lanes cannot run {len(jobs)} trials")
+    plans = [_lane_plan(config, lane.jt) for lane in batch.lanes]
+    reset_batch(batch, [config] * len(jobs), [m[0] for _, m, _ in plans], [trial_seed(config, k) for _, k in jobs],
+                [0.0 if sh is None else sh[0] for _, _, sh in plans],
+                [np.radians(config.disturbance.hinge_offset_deg)] * len(jobs))
+    context = batch.simulator.get_context()
+    unheld = []
+    for lane, (_, masses, _) in zip(batch.lanes, plans):
+        offset = float(np.linalg.norm(lane.scene.object_displacement(lane.station.plant_context(context))))
+        unheld.append(None if offset < config.control.object_loss_m else TrialFailure(
+            f"object not held after settling: {offset * 1e3:.1f} mm from the grasp centre "
+            f"(bound {config.control.object_loss_m * 1e3:.1f} mm; mass {masses[0]:g})"))
+    if len(jobs) == 1 and unheld[0] is not None:
+        return unheld
     t0 = time.perf_counter()
-    run_trial(rig.simulator, rig.station, n_steps, lambda k, t: masses[k],
-              shift_fn=None if shifts is None else (lambda k, t: shifts[k]))
+    run_batch(batch.simulator, [lane.station for lane in batch.lanes], [n for n, _, _ in plans],
+              [(lambda j, t, m=m: m[j]) for _, m, _ in plans],
+              [None if sh is None else (lambda j, t, sh=sh: sh[j]) for _, _, sh in plans])
     wall = time.perf_counter() - t0
-    return _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall, shifts)
+    share = wall / max(sum(n for n, _, _ in plans), 1)
+    out = []
+    for lane, (trajectory, trial), (n_steps, masses, shifts), failure in zip(batch.lanes, jobs, plans, unheld):
+        if failure is not None:
+            out.append(failure)
+            continue
+        rec, traces = _metrics(config, lane, strategy, trajectory, trial, masses, n_steps, wall, shifts)
+        rec.update({"us_per_step": share * 1e6, "batch": len(jobs)})
+        out.append((rec, traces))
+    return out
 
 
 FIRST_UPDATE = 1
@@ -109,7 +152,8 @@ def _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall, sh
     logs = {k: lg.FindLog(context) for k, lg in rig.loggers.items()}
     # Logged at t_0 ... t_n: sample k+1 is the state after step k. Tracking uses t_1..t_n.
     state = logs["state"].data().T[1:n_steps + 1]
-    arm_q = np.array([j.position_start() for j in rig.scene.arm_joints])
+    layout = rig.station.state_scene  # its joints index the logged state (a single station's layout)
+    arm_q = np.array([j.position_start() for j in layout.arm_joints])
     kin = arm_kinematics(config.task)
     p = np.array([kin.position(q) for q in state[:, arm_q]])
     p_d = rig.jt.path.p[1:n_steps + 1]
@@ -140,12 +184,12 @@ def _metrics(config, rig, strategy, trajectory, trial, masses, n_steps, wall, sh
     rec.update({"wall_s": wall, "us_per_step": wall / n_steps * 1e6})
     traces = {"t": t, "m_true": masses, "p": p, "p_d": p_d,
               "tau": tau, "tau_oracle": tau_or, "s": logs["s"].data().T[1:n_steps + 1]}
-    nq = rig.scene.plant.num_positions()
+    nq = rig.station.num_positions
     traces["q"] = state[:, :nq].astype(np.float32)
-    traces["v_arm"] = state[:, [nq + j.velocity_start() for j in rig.scene.arm_joints]]
-    traces["object_offset"] = state[:, [j.position_start() for j in rig.scene.mount_joints]]
-    if rig.scene.hinge is not None:
-        traces["hinge"] = state[:, rig.scene.hinge.position_start()]
+    traces["v_arm"] = state[:, [nq + j.velocity_start() for j in layout.arm_joints]]
+    traces["object_offset"] = state[:, [j.position_start() for j in layout.mount_joints]]
+    if layout.hinge is not None:
+        traces["hinge"] = state[:, layout.hinge.position_start()]
     if shifts is not None:
         traces["shift"] = shifts
     for name in rig.parts.logs:  # a strategy's own signals, aligned as the state: t_1 .. t_n
@@ -190,6 +234,46 @@ def run_guarded_trial(config, models, strategy, trajectory, trial, rigs: dict, o
     except Exception as err:  # noqa: BLE001 - the boundary: any failure of one trial is recorded
         rigs.pop((strategy, trajectory), None)
         return {**base, "status": "failed", "reason": f"{type(err).__name__}: {err}".strip()}
+    return _guarded_record(config, base, rec, traces, strategy, trajectory, trial, out_dir, traces_out)
+
+
+def run_guarded_batch(config, models, strategy, jobs, rigs: dict, out_dir: Path | None = None,
+                      traces_out: dict | None = None) -> list[dict]:
+    """:func:`run_guarded_trial` for the trials ``jobs`` ([(trajectory, trial)]) of
+    ``strategy`` stepped together in one batched rig (:func:`run_test_batch`; ``rigs`` caches
+    one per tuple of trajectories). A trial whose object is not held, is lost or diverges is
+    a failed record with its reason and the others are scored as usual. A batch whose
+    simulation raises (one copy's failure stops the shared simulator) is run again one
+    trial at a time, so each trial gets its own result or its own reason; its records say
+    ``batch_failed``. One job is :func:`run_guarded_trial` itself."""
+    jobs = [(float(tr), int(k)) for tr, k in jobs]
+    if len(jobs) == 1:
+        return [run_guarded_trial(config, models, strategy, *jobs[0], rigs, out_dir, traces_out)]
+    key = (strategy, tuple(tr for tr, _ in jobs))
+    try:
+        if key not in rigs:
+            jts = [joint_trajectory(config.task, tr, config.trajectory) for tr, _ in jobs]
+            rigs[key] = build_batch_rig(strategy, [config] * len(jobs), jts, models)
+        outs = run_test_batch(config, models, strategy, jobs, rigs[key])
+    except Exception as err:  # noqa: BLE001 - the batch's boundary: each trial is run again alone
+        rigs.pop(key, None)
+        reason = f"{type(err).__name__}: {err}".strip()
+        singles = {}
+        return [{**run_guarded_trial(config, models, strategy, tr, k, singles, out_dir, traces_out),
+                 "batch_failed": reason} for tr, k in jobs]
+    records = []
+    for (trajectory, trial), out in zip(jobs, outs):
+        base = {"strategy": strategy, "trajectory": trajectory,
+                "trajectory_label": trajectory_label(config.task, trajectory), "trial": trial}
+        if isinstance(out, TrialFailure):
+            records.append({**base, "status": "failed", "reason": str(out)})
+            continue
+        rec, traces = out
+        records.append(_guarded_record(config, base, rec, traces, strategy, trajectory, trial, out_dir, traces_out))
+    return records
+
+
+def _guarded_record(config, base, rec, traces, strategy, trajectory, trial, out_dir, traces_out) -> dict:
     lost = object_lost(config, traces)
     if out_dir is not None:
         np.savez(Path(out_dir) / "traces" / trace_name(strategy, trajectory, trial), **traces)
