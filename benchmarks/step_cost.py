@@ -4,6 +4,7 @@
     python benchmarks/step_cost.py [--task ball] [--steps 2000] [--repeats 5]
     python benchmarks/step_cost.py --strategies dynamics,tactile --set control.estimator=linearized
     python benchmarks/step_cost.py --period-steps 5,10,20     # the estimators at several N too
+    python benchmarks/step_cost.py --batch 1,2,4,8            # each strategy's batched rig at K = 1, 2, 4, 8
     DRAKE_TACTILE_ALLOCATOR=tcmalloc python benchmarks/step_cost.py --plant-only
 
 Every diagram advances in 1 ms chunks with the mass schedule applied between chunks, as a
@@ -11,6 +12,11 @@ test trial does (drake_tactile.simulation.run_trial). Baselines: the bare plant 
 input fixed, no sensing) and the station alone (plant + the configured sensing model, arm
 torque fixed). Each figure is the minimum over ``--repeats`` rounds, every round running all
 the diagrams in turn, so a change of the machine's load hits them alike (ratios in one run).
+With ``--batch``, every strategy (and the bare plant, K copies in one plant) is also timed as
+a batched rig of K trials (drake_tactile/rig.py's ``build_batch_rig``: the last test
+trajectory, seeds 0 .. K-1, stepped by ``drake_tactile.simulation.run_batch``); its figure is
+the us per *trial-step* (a whole step's time over K) and its ratio to the same run's
+single-copy bare plant.
 The process runs on the allocator drake_tactile.allocator picks, as the experiment does
 (printed; ``DRAKE_TACTILE_ALLOCATOR=system`` times glibc's malloc). The last line is one
 JSON object.
@@ -36,10 +42,10 @@ from drake_tactile.models import prepare_models
 from drake_tactile.resolve import resolve
 from drake_tactile.trials import mass_schedule
 from drake_tactile.pid import hold_torque
-from drake_tactile.scene import build_scene, set_object_mass, settled_state
-from drake_tactile.simulation import run_trial
+from drake_tactile.scene import build_scene, build_scenes, copy_state_indices, set_object_mass, settled_state
+from drake_tactile.simulation import run_batch, run_trial
 from drake_tactile.station import make_station
-from drake_tactile.rig import build_rig, reset_rig
+from drake_tactile.rig import build_batch_rig, build_rig, reset_batch, reset_rig
 from drake_tactile.strategies import check_strategy
 from drake_tactile.trajectories import joint_trajectory
 
@@ -91,6 +97,8 @@ def main() -> None:
     p.add_argument("--period-steps", metavar="N1,N2,...",
                    help="also time every estimating strategy at each of these control.estimator_period_steps "
                         "(rows 'strategy@N'), in the same interleaved rounds")
+    p.add_argument("--batch", metavar="K1,K2,...",
+                   help="also time each strategy's batched rig of K trials (rows 'strategy xK', us per trial-step)")
     p.add_argument("--plant-only", action="store_true",
                    help="only the bare plant and the station (no maps needed), e.g. to compare allocators "
                         "or to profile the plant: perf record python benchmarks/step_cost.py --plant-only")
@@ -142,17 +150,80 @@ def main() -> None:
         subjects[name] = (lambda rig=rig, cfg_v=cfg_v: reset_rig(rig, cfg_v, masses[0], seed=0),
                           lambda steps, rig=rig: run_trial(rig.simulator, rig.station, steps,
                                                            lambda k, t: masses[k]))
+    batch_sizes = [int(x) for x in args.batch.split(",")] if args.batch else []
+    per_step_of = {}
+    for K in batch_sizes:
+        subjects[f"plant_alone x{K}"] = _batched_plant(cfg, jt, masses, K)
+        per_step_of[f"plant_alone x{K}"] = K
+        for strategy in cfg.strategies:
+            subjects[f"{strategy} x{K}"] = _batched_rig(strategy, cfg, jt, models, masses, K)
+            per_step_of[f"{strategy} x{K}"] = K
     results = _time_interleaved(subjects, n, args.repeats)
+    results = {k: v / per_step_of.get(k, 1) for k, v in results.items()}
     base = results["plant_alone"]
     allocator = active_allocator()
     print(f"allocator: {allocator} (DRAKE_TACTILE_ALLOCATOR=system for glibc's)")
     print(f"bare plant: {base:.1f} us a step (every figure below is from the same run)")
     print(f"{'diagram':>22} {'us/step':>9} {'added us/step':>14} {'added / plant':>14}")
     for k, v in results.items():
-        print(f"{k:>22} {v:9.1f} {v - base:14.1f} {(v - base) / base:14.2f}")
+        if k not in per_step_of:
+            print(f"{k:>22} {v:9.1f} {v - base:14.1f} {(v - base) / base:14.2f}")
+    if batch_sizes:
+        print(f"batched rigs: us per trial-step (a step of the whole batch over K) / the single-copy bare plant")
+        names = ["plant_alone"] + list(cfg.strategies)
+        print(f"{'diagram':>22} " + " ".join(f"{'K=' + str(K):>15}" for K in batch_sizes))
+        for name in names:
+            cells = [results[f"{name} x{K}"] for K in batch_sizes]
+            print(f"{name:>22} " + " ".join(f"{v:7.1f} ({v / base:4.2f}x)" for v in cells))
     print(json.dumps({"task": cfg.task, "steps": n, "allocator": allocator, "bare_plant_us_per_step": base,
                       "us_per_step": results, "added_us_per_step": {k: v - base for k, v in results.items()},
-                      "added_over_plant": {k: (v - base) / base for k, v in results.items()}}))
+                      "added_over_plant": {k: (v - base) / base for k, v in results.items()},
+                      "batch_sizes": batch_sizes,
+                      "per_trial_step_over_plant": {k: results[k] / base for k in per_step_of}}))
+
+
+def _batched_rig(strategy, cfg, jt, models, masses, K):
+    """(reset, advance) of a batched rig of K trials of ``strategy`` on ``jt`` (seeds 0 .. K-1)."""
+    batch = build_batch_rig(strategy, [cfg] * K, [jt] * K, models)
+    stations = [lane.station for lane in batch.lanes]
+
+    def reset():
+        reset_batch(batch, [cfg] * K, [masses[0]] * K, list(range(K)))
+
+    return reset, lambda steps: run_batch(batch.simulator, stations, [steps] * K, [lambda k, t: masses[k]] * K)
+
+
+def _batched_plant(cfg, jt, masses, K):
+    """(reset, advance) of the bare plant with K copies (no sensing), each arm held still by
+    its gravity torque and its mass set every step, as :func:`bare_plant` for one."""
+    builder = DiagramBuilder()
+    scenes = build_scenes(builder, cfg.scene, K)
+    plant = scenes[0].plant
+    sim = Simulator(builder.Build())
+    x1 = None
+
+    def reset():
+        nonlocal x1
+        ctx = sim.get_mutable_context()
+        ctx.SetTime(0.0)
+        pc = plant.GetMyMutableContextFromRoot(ctx)
+        x = plant.GetPositionsAndVelocities(pc)
+        for scene in scenes:
+            m = set_object_mass(scene, pc, masses[0])
+            x[copy_state_indices(scene, scenes[0])] = settled_state(cfg.scene, jt.q0(), m)
+        plant.SetPositionsAndVelocities(pc, x)
+        for scene in scenes:
+            plant.get_actuation_input_port(scene.arm).FixValue(pc, hold_torque(scene, pc))
+        sim.Initialize()
+
+    def advance(steps):
+        pc = plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
+        for k in range(steps):
+            for scene in scenes:
+                set_object_mass(scene, pc, masses[k])
+            sim.AdvanceTo((k + 1) * cfg.scene.time_step)
+
+    return reset, advance
 
 
 if __name__ == "__main__":

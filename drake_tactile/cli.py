@@ -54,7 +54,7 @@ def add_config_arguments(parser, *, task_default: str | None = "ball", task_requ
     """The tools' one config convention: ``--task``, ``--config FILE.yaml`` (an
     ``ExperimentConfig``; unknown keys are errors), ``--set key=value`` (repeatable);
     with ``quick``, ``--quick``; with ``run_flags``, ``--strategies``, ``--trials``,
-    ``--seed`` and ``--split``. :func:`experiment_config` applies them in one order."""
+    ``--seed``, ``--batch`` and ``--split``. :func:`experiment_config` applies them in one order."""
     from drake_tactile.tasks import task_names
 
     parser.add_argument("--task", choices=task_names(), default=None if task_required else task_default,
@@ -72,6 +72,8 @@ def add_config_arguments(parser, *, task_default: str | None = "ball", task_requ
         parser.add_argument("--strategies", help="comma-separated subset of the strategies")
         parser.add_argument("--trials", type=int, help="trials per strategy and trajectory (default 3)")
         parser.add_argument("--seed", type=int, help="the experiment's random seed (default 0)")
+        parser.add_argument("--batch", type=int, metavar="K",
+                            help="test trials of a strategy stepped together in one plant (config 'batch'; 1: one at a time)")
         parser.add_argument("--split", choices=("test", "validation"), default=None,
                             help="run the trials on the test (default) or the validation trajectories")
 
@@ -92,7 +94,7 @@ def experiment_config(args, base=None):
     """The ``ExperimentConfig`` of :func:`add_config_arguments`' options, in the one order
     every tool uses: the ``--config`` file (else ``base``, else the defaults), ``--task``,
     ``--quick``, the ``--set`` overrides, then the run flags (``--strategies``, ``--trials``,
-    ``--seed``, ``--split``). A missing or invalid file or a bad value is an
+    ``--seed``, ``--batch``, ``--split``). A missing or invalid file or a bad value is an
     :class:`InputError` naming it."""
     from drake_tactile.config import ExperimentConfig, load_config
 
@@ -111,7 +113,7 @@ def experiment_config(args, base=None):
     apply_overrides(config, getattr(args, "set", None) or [])
     if getattr(args, "strategies", None):
         config.strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
-    for name in ("trials", "seed", "split"):
+    for name in ("trials", "seed", "batch", "split"):
         if getattr(args, name, None) is not None:
             setattr(config, name, getattr(args, name))
     if quick and not config.test_trajectories:

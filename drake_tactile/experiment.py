@@ -24,7 +24,7 @@ from drake_tactile.progress import Progress
 from drake_tactile.resolve import defaults_applied, resolve, trial_trajectories
 from drake_tactile.strategies import REGISTRY
 from drake_tactile.tasks import task_spec
-from drake_tactile.trials import run_guarded_trial, summarize
+from drake_tactile.trials import run_guarded_batch, run_guarded_trial, summarize
 
 __all__ = ["run_experiment", "combos", "run_combo"]
 
@@ -34,16 +34,19 @@ def _log(msg: str) -> None:
 
 
 def run_combo(jobs, config: ExperimentConfig, models, out_dir: str) -> list[dict]:
-    """The trials ``jobs`` of one (strategy, trajectory), in whichever process runs it: one
-    rig built for all of them and dropped after."""
+    """The trials ``jobs`` of one strategy (a batch, :func:`combos`), in whichever process
+    runs it: stepped together in one batched rig (``config.batch`` > 1), else one rig per
+    trajectory built for its trials; dropped after."""
     rigs: dict = {}
-    results = []
-    for strategy, trajectory, trial in jobs:
-        rec = run_guarded_trial(config, models, strategy, trajectory, trial, rigs, Path(out_dir))
-        results.append(rec)
+    if config.batch > 1:
+        results = run_guarded_batch(config, models, jobs[0][0], [(tr, k) for _, tr, k in jobs], rigs, Path(out_dir))
+    else:
+        results = [run_guarded_trial(config, models, strategy, trajectory, trial, rigs, Path(out_dir))
+                   for strategy, trajectory, trial in jobs]
+    for rec in results:
         if rec["status"] != "ok":
-            print(f"  {strategy} traj {trajectory:g} trial {trial}: FAILED: {rec['reason']}", file=sys.stderr,
-                  flush=True)
+            print(f"  {rec['strategy']} traj {rec['trajectory']:g} trial {rec['trial']}: FAILED: {rec['reason']}",
+                  file=sys.stderr, flush=True)
     return results
 
 
@@ -54,14 +57,22 @@ def _postfix(results: list[dict]) -> str:
     return f"{r['strategy']} {r['trajectory']:g}: {r['ee_tracking_rmse_m'] * 1e3:.3f} mm"
 
 
-def combos(jobs) -> list[list]:
-    """``jobs`` (strategy, trajectory, trial) grouped by (strategy, trajectory), the groups in
-    decreasing order of their strategy's ``cost_hint`` times their trial count (longest
-    first: on a pool that hands out one group at a time, the last to finish is a short one)."""
+def combos(jobs, batch: int = 1) -> list[list]:
+    """``jobs`` (strategy, trajectory, trial) in the pool's units of work: with ``batch`` 1,
+    grouped by (strategy, trajectory) (one rig per group); with ``batch`` K > 1, each
+    strategy's trials (in their order, so a batch holds whole trajectories where it can) cut
+    into ceil(n / K) batches of near-equal size, each at most K. The units in decreasing
+    order of their strategy's ``cost_hint`` times their trial count (longest first: on a pool
+    that hands out one unit at a time, the last to finish is a short one)."""
     groups: dict = {}
     for job in jobs:
-        groups.setdefault(job[:2], []).append(job)
-    return sorted(groups.values(), key=lambda g: -REGISTRY[g[0][0]].cost_hint * len(g))
+        groups.setdefault(job[:2] if batch <= 1 else job[:1], []).append(job)
+    units = []
+    for group in groups.values():
+        n_units = -(-len(group) // max(batch, 1))
+        bounds = [round(i * len(group) / n_units) for i in range(n_units + 1)]
+        units += [group[a:b] for a, b in zip(bounds, bounds[1:])]
+    return sorted(units, key=lambda g: -REGISTRY[g[0][0]].cost_hint * len(g))
 
 
 def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: Path | None = None,
@@ -102,13 +113,15 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: 
                 export_strategy_diagrams(config, models, Path(export_diagrams))
             jobs = [(s, tr, k) for s in config.strategies for tr in trial_trajectories(config)
                     for k in range(config.trials)]
-            workers = min(pool.size, len(jobs))
-            _log(f"[3/4] {len(jobs)} test trials on {workers} worker(s)")
+            units = combos(jobs, config.batch)
+            workers = min(pool.size, len(units))
+            _log(f"[3/4] {len(jobs)} test trials on {workers} worker(s)"
+                 + (f", in {len(units)} batches of up to {config.batch}" if config.batch > 1 else ""))
             t0 = time.perf_counter()
             bar, results = Progress(len(jobs), "trials", "trial"), []
-            # One (strategy, trajectory) at a time to whichever worker is free: each builds
-            # only the rigs of the groups it runs.
-            for part in pool.map_unordered(run_combo, combos(jobs), config, models, str(out.resolve())):
+            # One batch (or, unbatched, one (strategy, trajectory)) at a time to whichever
+            # worker is free: each builds only the rigs of the units it runs.
+            for part in pool.map_unordered(run_combo, units, config, models, str(out.resolve())):
                 results += part
                 bar.update(len(part), _postfix(part))
             bar.close(f"trials: {len(jobs)} in {bar.elapsed:.1f} s on {workers} worker(s)")

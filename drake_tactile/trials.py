@@ -97,31 +97,37 @@ def _lane_plan(config: ExperimentConfig, jt):
 
 
 def run_test_batch(config: ExperimentConfig, models: Models, strategy: str, jobs: list,
-                   batch: BatchRig | None = None) -> list:
+                   batch: BatchRig | None = None, configs: list | None = None) -> list:
     """The test trials ``jobs`` ([(trajectory, trial)], K of them) of ``strategy`` stepped
     together in one batched rig (drake_tactile/rig.py; ``batch``, a :func:`build_batch_rig`
     of these trajectories, is reused when given). Returns per job its (metrics, traces), or
     the :class:`TrialFailure` of a trial whose object is not held after settling (its copy
     still runs with the others; its results are not scored). ``wall_s`` of a trial is the
     batch's wall time; ``us_per_step`` the batch's wall time over all its trials' steps (a
-    trial-step's share), with ``batch`` the number of trials stepped together."""
+    trial-step's share), with ``batch`` the number of trials stepped together. ``configs``:
+    one config per job where the trials differ in more than trajectory and seed (e.g. a push
+    or a mass schedule of their own; :func:`~drake_tactile.rig.build_batch_rig` says what
+    they must share); default ``config`` for all."""
     jobs = [(float(tr), int(k)) for tr, k in jobs]
+    configs = [config] * len(jobs) if configs is None else list(configs)
+    if len(configs) != len(jobs):
+        raise ValueError(f"{len(configs)} configs for {len(jobs)} trials")
     if batch is None:
-        jts = [joint_trajectory(config.task, tr, config.trajectory) for tr, _ in jobs]
-        batch = build_batch_rig(strategy, [config] * len(jobs), jts, models)
+        jts = [joint_trajectory(c.task, tr, c.trajectory) for c, (tr, _) in zip(configs, jobs)]
+        batch = build_batch_rig(strategy, configs, jts, models)
     if len(batch.lanes) != len(jobs):
         raise ValueError(f"a batch of {len(batch.lanes)} lanes cannot run {len(jobs)} trials")
-    plans = [_lane_plan(config, lane.jt) for lane in batch.lanes]
-    reset_batch(batch, [config] * len(jobs), [m[0] for _, m, _ in plans], [trial_seed(config, k) for _, k in jobs],
+    plans = [_lane_plan(c, lane.jt) for c, lane in zip(configs, batch.lanes)]
+    reset_batch(batch, configs, [m[0] for _, m, _ in plans], [trial_seed(c, k) for c, (_, k) in zip(configs, jobs)],
                 [0.0 if sh is None else sh[0] for _, _, sh in plans],
-                [np.radians(config.disturbance.hinge_offset_deg)] * len(jobs))
+                [np.radians(c.disturbance.hinge_offset_deg) for c in configs])
     context = batch.simulator.get_context()
     unheld = []
-    for lane, (_, masses, _) in zip(batch.lanes, plans):
+    for c, lane, (_, masses, _) in zip(configs, batch.lanes, plans):
         offset = float(np.linalg.norm(lane.scene.object_displacement(lane.station.plant_context(context))))
-        unheld.append(None if offset < config.control.object_loss_m else TrialFailure(
+        unheld.append(None if offset < c.control.object_loss_m else TrialFailure(
             f"object not held after settling: {offset * 1e3:.1f} mm from the grasp centre "
-            f"(bound {config.control.object_loss_m * 1e3:.1f} mm; mass {masses[0]:g})"))
+            f"(bound {c.control.object_loss_m * 1e3:.1f} mm; mass {masses[0]:g})"))
     if len(jobs) == 1 and unheld[0] is not None:
         return unheld
     t0 = time.perf_counter()
@@ -131,11 +137,12 @@ def run_test_batch(config: ExperimentConfig, models: Models, strategy: str, jobs
     wall = time.perf_counter() - t0
     share = wall / max(sum(n for n, _, _ in plans), 1)
     out = []
-    for lane, (trajectory, trial), (n_steps, masses, shifts), failure in zip(batch.lanes, jobs, plans, unheld):
+    for c, lane, (trajectory, trial), (n_steps, masses, shifts), failure in zip(configs, batch.lanes, jobs, plans,
+                                                                                 unheld):
         if failure is not None:
             out.append(failure)
             continue
-        rec, traces = _metrics(config, lane, strategy, trajectory, trial, masses, n_steps, wall, shifts)
+        rec, traces = _metrics(c, lane, strategy, trajectory, trial, masses, n_steps, wall, shifts)
         rec.update({"us_per_step": share * 1e6, "batch": len(jobs)})
         out.append((rec, traces))
     return out

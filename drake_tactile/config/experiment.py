@@ -11,6 +11,9 @@ from drake_tactile.config.motion import DataConfig, PidConfig, TrajectoryConfig
 from drake_tactile.config.scene import MAX_OBJECT_MASS, SceneConfig
 
 MAX_TRIALS = 1000
+MAX_BATCH = 64
+DEFAULT_BATCH = 4
+"""ExperimentConfig.batch's default (benchmarks/batch_cost.py: docs/speed.md, "Batched trials")."""
 """The most trials per (strategy, trajectory) a config may ask for: 1000 trials of one are
 ~1.5 h of one core's plant steps at the paper's lengths; replicates of more belong in a
 sweep over seeds (experiments/sweep.py --seeds)."""
@@ -61,7 +64,7 @@ class ExperimentConfig:
         "trials": Rule(low=1, high=MAX_TRIALS), "seed": NONNEGATIVE,
         "test_trajectories": FINITE, "training_trajectories": FINITE, "validation_trajectories": FINITE,
         "split": Rule(choices=("test", "validation")), "protocol": Rule(choices=("project", "paper")),
-        "test_steps": NONNEGATIVE}
+        "test_steps": NONNEGATIVE, "batch": Rule(low=1, high=MAX_BATCH)}
     """What each field may hold (:class:`Rule`, checked by :func:`check_config`)."""
 
 
@@ -95,6 +98,10 @@ class ExperimentConfig:
     excited copies). Explicit counts win in either."""
     test_steps: int = 0
     """If > 0, run only this many steps of each test trial (--quick)."""
+    batch: int = DEFAULT_BATCH
+    """Test trials of one strategy stepped together in one plant and one simulator
+    (drake_tactile/rig.py's batched rig; the pool's unit of work); 1: one trial at a time.
+    The default is the measured best throughput per core (docs/speed.md, "Batched trials")."""
     scene: SceneConfig = field(default_factory=SceneConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     pid: PidConfig = field(default_factory=PidConfig)
