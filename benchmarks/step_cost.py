@@ -42,9 +42,10 @@ from drake_tactile.models import prepare_models
 from drake_tactile.resolve import resolve
 from drake_tactile.trials import mass_schedule
 from drake_tactile.pid import hold_torque
-from drake_tactile.scene import build_scene, build_scenes, copy_state_indices, set_object_mass, settled_state
+from drake_tactile.scene import (build_scene, build_scenes, copy_state_indices, inertia_parameter_groups, set_object_mass,
+                                 set_objects_context, settled_state)
 from drake_tactile.simulation import run_batch, run_trial
-from drake_tactile.station import make_station
+from drake_tactile.station import make_station, make_stations
 from drake_tactile.rig import build_batch_rig, build_rig, reset_batch, reset_rig
 from drake_tactile.strategies import check_strategy
 from drake_tactile.trajectories import joint_trajectory
@@ -154,7 +155,8 @@ def main() -> None:
     per_step_of = {}
     for K in batch_sizes:
         subjects[f"plant_alone x{K}"] = _batched_plant(cfg, jt, masses, K)
-        per_step_of[f"plant_alone x{K}"] = K
+        subjects[f"station_alone x{K}"] = _batched_station(cfg, jt, masses, K)
+        per_step_of[f"plant_alone x{K}"] = per_step_of[f"station_alone x{K}"] = K
         for strategy in cfg.strategies:
             subjects[f"{strategy} x{K}"] = _batched_rig(strategy, cfg, jt, models, masses, K)
             per_step_of[f"{strategy} x{K}"] = K
@@ -170,7 +172,7 @@ def main() -> None:
             print(f"{k:>22} {v:9.1f} {v - base:14.1f} {(v - base) / base:14.2f}")
     if batch_sizes:
         print(f"batched rigs: us per trial-step (a step of the whole batch over K) / the single-copy bare plant")
-        names = ["plant_alone"] + list(cfg.strategies)
+        names = ["plant_alone", "station_alone"] + list(cfg.strategies)
         print(f"{'diagram':>22} " + " ".join(f"{'K=' + str(K):>15}" for K in batch_sizes))
         for name in names:
             cells = [results[f"{name} x{K}"] for K in batch_sizes]
@@ -193,9 +195,29 @@ def _batched_rig(strategy, cfg, jt, models, masses, K):
     return reset, lambda steps: run_batch(batch.simulator, stations, [steps] * K, [lambda k, t: masses[k]] * K)
 
 
+def _batched_station(cfg, jt, masses, K):
+    """(reset, advance) of the station with K copies (their sensing included), each arm's
+    actuation fixed at its holding torque."""
+    builder = DiagramBuilder()
+    stations = make_stations(builder, cfg.scene, cfg.sensing, K)
+    sim = Simulator(builder.Build())
+
+    def reset():
+        ctx = sim.get_mutable_context()
+        ctx.SetTime(0.0)
+        stations[0].system.SetDefaultContext(stations[0].system.GetMyMutableContextFromRoot(ctx))
+        for k, station in enumerate(stations):
+            tau_hold = station.reset(ctx, jt.q0(), masses[0], seed=k, defaults=False)
+            station.GetInputPort("arm.actuation").FixValue(station.system.GetMyMutableContextFromRoot(ctx), tau_hold)
+        sim.Initialize()
+
+    return reset, lambda steps: run_batch(sim, stations, [steps] * K, [lambda k, t: masses[k]] * K)
+
+
 def _batched_plant(cfg, jt, masses, K):
     """(reset, advance) of the bare plant with K copies (no sensing), each arm held still by
-    its gravity torque and its mass set every step, as :func:`bare_plant` for one."""
+    its gravity torque and the K masses set every step with one parameter change
+    (``scene.set_objects_context``, as a batched trial sets them)."""
     builder = DiagramBuilder()
     scenes = build_scenes(builder, cfg.scene, K)
     plant = scenes[0].plant
@@ -216,11 +238,12 @@ def _batched_plant(cfg, jt, masses, K):
             plant.get_actuation_input_port(scene.arm).FixValue(pc, hold_torque(scene, pc))
         sim.Initialize()
 
+    groups = [inertia_parameter_groups(plant, s.object_bodies) for s in scenes]
+
     def advance(steps):
         pc = plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
         for k in range(steps):
-            for scene in scenes:
-                set_object_mass(scene, pc, masses[k])
+            set_objects_context(scenes, pc, [masses[k]] * K, [0.0] * K, groups)
             sim.AdvanceTo((k + 1) * cfg.scene.time_step)
 
     return reset, advance

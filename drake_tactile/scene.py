@@ -367,6 +367,18 @@ def set_object_context(scene: Scene, plant_context: Context, mass: float, shift:
     is singular in Drake). Returns the total mass actually set. A negative or non-finite mass
     or a shift outside [0, 1] raises ``ValueError``.
     """
+    total, values = object_inertias(scene, mass, shift)
+    for body, value in values:
+        if isinstance(value, SpatialInertia):
+            body.SetSpatialInertiaInBodyFrame(plant_context, value)
+        else:
+            body.SetMass(plant_context, value)
+    return total
+
+
+def object_inertias(scene: Scene, mass: float, shift: float = 0.0) -> tuple[float, list]:
+    """What :func:`set_object_context` sets: (the total mass, [(body, its mass, or its
+    ``SpatialInertia`` where the distribution moves)]), checked as documented there."""
     mass = float(mass)
     if not np.isfinite(mass) or mass < 0.0:
         raise ValueError(f"object mass must be finite and >= 0, got {mass!r}")
@@ -376,17 +388,65 @@ def set_object_context(scene: Scene, plant_context: Context, mass: float, shift:
         if shift != 0.0:
             raise ValueError(f"the {scene.task} task's object has no moving mass distribution (shift {shift!r})")
         per_body = mass / len(scene.object_bodies)
-        for body in scene.object_bodies:
-            body.SetMass(plant_context, per_body)
-        return per_body * len(scene.object_bodies)
+        return per_body * len(scene.object_bodies), [(body, per_body) for body in scene.object_bodies]
     shift = float(shift)
     if not 0.0 <= shift <= 1.0:
         raise ValueError(f"the weight's shift must be in [0, 1], got {shift!r}")
     m, com, inertia = dist.inertia(mass, shift)
     g = inertia / m
-    scene.object_bodies[0].SetSpatialInertiaInBodyFrame(
-        plant_context, SpatialInertia(m, com, UnitInertia(g[0, 0], g[1, 1], g[2, 2], g[0, 1], g[0, 2], g[1, 2])))
-    return m
+    return m, [(scene.object_bodies[0],
+                SpatialInertia(m, com, UnitInertia(g[0, 0], g[1, 1], g[2, 2], g[0, 1], g[0, 2], g[1, 2])))]
+
+
+def set_objects_context(scenes: list, plant_context: Context, masses, shifts, groups=None) -> list:
+    """:func:`set_object_context` for the copies of a batched plant at once: one change
+    notification (``Context.get_mutable_parameters``), then each object body's spatial-inertia
+    parameter group written with the values its own setters write (``SetMass`` changes the
+    group's mass entry alone). A notification per body would sweep all K copies' dependents K
+    times a step. ``groups``: each scene's :func:`inertia_parameter_groups` (found if None).
+    Returns the total masses set."""
+    if groups is None:
+        groups = [inertia_parameter_groups(s.plant, s.object_bodies) for s in scenes]
+    parameters = plant_context.get_mutable_parameters()
+    out = []
+    for scene, mass, shift, group_of in zip(scenes, masses, shifts, groups):
+        total, values = object_inertias(scene, mass, shift)
+        for body, value in values:
+            group = parameters.get_mutable_numeric_parameter(group_of[int(body.index())])
+            if isinstance(value, SpatialInertia):
+                group.SetFromVector(inertia_parameter_vector(value))
+            else:
+                group.SetAtIndex(0, value)
+        out.append(total)
+    return out
+
+
+def inertia_parameter_groups(plant: MultibodyPlant, bodies) -> dict:
+    """{body index: the plant context's numeric parameter group holding that body's spatial
+    inertia}, found by setting each body's mass in a scratch context; the group's layout is
+    checked against :func:`inertia_parameter_vector` (a Drake whose layout differs raises
+    ``RuntimeError``, so a caller can fall back to the bodies' own setters)."""
+    ctx = plant.CreateDefaultContext()
+    groups = {}
+    for body in bodies:
+        before = [ctx.get_numeric_parameter(i).CopyToVector() for i in range(ctx.num_numeric_parameter_groups())]
+        probe = SpatialInertia(0.123, [1e-3, -2e-3, 3e-3], UnitInertia(2e-3, 3e-3, 4e-3, 1e-4, -2e-4, 3e-4))
+        body.SetSpatialInertiaInBodyFrame(ctx, probe)
+        changed = [i for i, b in enumerate(before) if not np.array_equal(
+            ctx.get_numeric_parameter(i).CopyToVector(), b, equal_nan=True)]
+        if len(changed) != 1 or not np.array_equal(ctx.get_numeric_parameter(changed[0]).CopyToVector(),
+                                                   inertia_parameter_vector(probe)):
+            raise RuntimeError(f"body {body.name()}'s spatial inertia is not one parameter group of the expected "
+                               f"layout (groups changed: {changed})")
+        groups[int(body.index())] = changed[0]
+    return groups
+
+
+def inertia_parameter_vector(M: SpatialInertia) -> np.ndarray:
+    """A body's spatial-inertia parameter group as Drake lays it out: [mass, p_BoBcm (3),
+    G_BBo moments (3), products (3)]."""
+    G = M.get_unit_inertia()
+    return np.concatenate([[M.get_mass()], M.get_com(), G.get_moments(), G.get_products()])
 
 
 def place_object(scene: Scene, plant_context: Context) -> None:

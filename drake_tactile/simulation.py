@@ -17,7 +17,7 @@ from typing import Callable
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from drake_tactile.station import Station
+from drake_tactile.station import Station, set_object_contexts
 
 MassSchedule = Callable[[int, float], float]
 """mass_fn(k, t_k) -> the object mass during control step k."""
@@ -76,9 +76,10 @@ def run_trial(
 def run_batch(simulator: Simulator, stations: list, n_steps: list, mass_fns: list, shift_fns: list | None = None,
               *, on_step: Callable[[int], None] | None = None) -> list:
     """:func:`run_trial` for the K copies of a batched station (drake_tactile/rig.py's
-    :func:`~drake_tactile.rig.build_batch_rig`) in one simulator: before every step, each
-    copy's context (``mass_fns[k](j, t_j)``, and ``shift_fns[k]`` if given) is set, then one
-    ``AdvanceTo`` steps all copies. Runs to the longest ``n_steps``; a copy whose trial is
+    :func:`~drake_tactile.rig.build_batch_rig`) in one simulator: before every step, every
+    copy's context (``mass_fns[k](j, t_j)``, and ``shift_fns[k]`` if given) is set at once
+    (:func:`~drake_tactile.station.set_object_contexts`), then one ``AdvanceTo`` steps all
+    copies. Runs to the longest ``n_steps``; a copy whose trial is
     shorter holds its last step's context after its end (its logs there are not used).
     ``on_step(j)`` after each step. Returns each copy's masses as set, shape (n_steps[k],)."""
     k = len(stations)
@@ -92,11 +93,17 @@ def run_batch(simulator: Simulator, stations: list, n_steps: list, mass_fns: lis
     t0 = context.get_time()
     masses = [np.empty(n) for n in n_steps]
     total = max(n_steps) if n_steps else 0
+    m_now = [0.0] * k
+    s_now = [0.0] * k
     for j in range(total):
         t = t0 + j * dt
-        for station, n, mass_fn, shift_fn, out in zip(stations, n_steps, mass_fns, shift_fns, masses):
+        for i, (n, mass_fn, shift_fn) in enumerate(zip(n_steps, mass_fns, shift_fns)):
             if j < n:
-                out[j] = station.set_object_context(context, mass_fn(j, t), 0.0 if shift_fn is None else shift_fn(j, t))
+                m_now[i] = mass_fn(j, t)
+                s_now[i] = 0.0 if shift_fn is None else shift_fn(j, t)
+        for i, m in enumerate(set_object_contexts(stations, context, m_now, s_now)):
+            if j < n_steps[i]:
+                masses[i][j] = m
         simulator.AdvanceTo(t0 + (j + 1) * dt)
         if on_step is not None:
             on_step(j + 1)

@@ -54,7 +54,8 @@ from pydrake.systems.primitives import ConstantVectorSource, PassThrough
 
 from drake_tactile.config import SceneConfig, SensingConfig
 from drake_tactile.pid import hold_torque
-from drake_tactile.scene import Scene, build_scenes, copy_state_indices, set_object_context, settled_state
+from drake_tactile.scene import (Scene, build_scenes, copy_state_indices, inertia_parameter_groups, set_object_context,
+                                 set_objects_context, settled_state)
 from drake_tactile.sensing import SensingBlocks, SensingParams, add_sensing, pad_selector, resolve_sensing
 from drake_tactile.systems.external_force import ExternalForceOnBody
 
@@ -135,6 +136,10 @@ class Station:
                 self.shift_source.GetMyMutableContextFromRoot(root_context)).SetAtIndex(0, float(shift))
         return m
 
+    @functools.cached_property
+    def _inertia_groups(self) -> dict:
+        return inertia_parameter_groups(self.plant, self.scene.object_bodies)
+
     def reset(self, root_context: Context, q0, mass: float, seed: int, shift: float = 0.0,
               hinge_offset: float = 0.0, defaults: bool = True) -> np.ndarray:
         """Starts a trial (module docstring): the station's context to its defaults at the
@@ -162,6 +167,22 @@ class Station:
         tau_hold = hold_torque(self.scene, plant_context)
         self.blocks.reset(root_context, lambda s: s.GetMyMutableContextFromRoot(root_context), q0, tau_hold, seed)
         return tau_hold
+
+
+def set_object_contexts(stations: list, root_context: Context, masses, shifts) -> list:
+    """:meth:`Station.set_object_context` for every copy of a batched station at once (the
+    plant's parameters with one notification: :func:`~drake_tactile.scene.set_objects_context`).
+    Returns the masses set."""
+    plant_context = stations[0].plant.GetMyMutableContextFromRoot(root_context)
+    out = set_objects_context([st.scene for st in stations], plant_context, masses, shifts,
+                              [st._inertia_groups for st in stations])
+    for station, total, shift in zip(stations, out, shifts):
+        station.mass_source.get_mutable_source_value(
+            station.mass_source.GetMyMutableContextFromRoot(root_context)).SetAtIndex(0, total)
+        if shift != 0.0 or station.scene.distribution is not None:
+            station.shift_source.get_mutable_source_value(
+                station.shift_source.GetMyMutableContextFromRoot(root_context)).SetAtIndex(0, float(shift))
+    return out
 
 
 def make_station(builder: DiagramBuilder, scene_config: SceneConfig | None = None,
@@ -230,4 +251,4 @@ def make_stations(builder: DiagramBuilder, scene_config: SceneConfig | None = No
 SHARED_OUTPUTS = ("query_object",)
 """Outputs of a batched station that all copies share (no ``trial<k>/`` prefix)."""
 
-__all__ = ["INPUTS", "OUTPUTS", "SHARED_OUTPUTS", "Station", "make_station", "make_stations"]
+__all__ = ["INPUTS", "OUTPUTS", "SHARED_OUTPUTS", "Station", "make_station", "make_stations", "set_object_contexts"]
