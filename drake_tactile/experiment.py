@@ -24,7 +24,7 @@ from drake_tactile.progress import Progress
 from drake_tactile.resolve import defaults_applied, resolve, trial_trajectories
 from drake_tactile.strategies import REGISTRY
 from drake_tactile.tasks import task_spec
-from drake_tactile.trials import run_guarded_batch, run_guarded_trial, summarize
+from drake_tactile.trials import run_unit, summarize
 
 __all__ = ["run_experiment", "combos", "run_combo"]
 
@@ -37,12 +37,7 @@ def run_combo(jobs, config: ExperimentConfig, models, out_dir: str) -> list[dict
     """The trials ``jobs`` of one strategy (a batch, :func:`combos`), in whichever process
     runs it: stepped together in one batched rig (``config.batch`` > 1), else one rig per
     trajectory built for its trials; dropped after."""
-    rigs: dict = {}
-    if config.batch > 1:
-        results = run_guarded_batch(config, models, jobs[0][0], [(tr, k) for _, tr, k in jobs], rigs, Path(out_dir))
-    else:
-        results = [run_guarded_trial(config, models, strategy, trajectory, trial, rigs, Path(out_dir))
-                   for strategy, trajectory, trial in jobs]
+    results = run_unit(config, models, jobs, {}, Path(out_dir))
     for rec in results:
         if rec["status"] != "ok":
             print(f"  {rec['strategy']} traj {rec['trajectory']:g} trial {rec['trial']}: FAILED: {rec['reason']}",

@@ -154,16 +154,21 @@ def _models_task(config: ExperimentConfig, trained):
 
 def _trials_task(config: ExperimentConfig, models_and_regression, jobs, keep_traces: bool) -> dict:
     """Runs the trials ``jobs`` = [(strategy, trajectory, trial), ...] of one cell in this
-    process, each in the experiment's error boundary (:func:`experiment.run_guarded_trial`:
-    a failed trial is a record with ``status: failed`` and a reason)."""
-    from drake_tactile.trials import run_guarded_trial
+    process, in the experiment's units of work (each strategy's trials in batches of
+    ``config.batch``, :func:`experiment.combos`) and error boundary
+    (:func:`trials.run_unit`: a failed trial is a record with ``status: failed`` and a reason);
+    the records in ``jobs``' order."""
+    from drake_tactile.experiment import combos
+    from drake_tactile.trials import run_unit
 
     models, regression = models_and_regression
     t0 = time.perf_counter()
-    records, traces, rigs = [], {}, {}
-    for strategy, trajectory, trial in jobs:
-        records.append(run_guarded_trial(config, models, strategy, trajectory, trial, rigs,
-                                         traces_out=traces if keep_traces else None))
+    traces, rigs = {}, {}
+    by_job = {}
+    for unit in combos(jobs, config.batch):
+        for job, rec in zip(unit, run_unit(config, models, unit, rigs, traces_out=traces if keep_traces else None)):
+            by_job[tuple(job)] = rec
+    records = [by_job[tuple(job)] for job in jobs]
     return {"trials": records, "traces": traces, "regression": regression, "compute_s": time.perf_counter() - t0,
             "worker": f"{socket.gethostname()}:{os.getpid()}"}
 

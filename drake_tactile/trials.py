@@ -37,7 +37,7 @@ from drake_tactile.tasks import task_spec
 from drake_tactile.trajectories import arm_kinematics, joint_trajectory, trajectory_label
 
 __all__ = ["TrialFailure", "trial_seed", "mass_schedule", "run_test_trial", "run_test_batch", "run_guarded_trial",
-           "run_guarded_batch", "object_lost",
+           "run_guarded_batch", "run_unit", "object_lost",
            "trace_name", "summarize", "summary_table", "SUMMARY_KEYS", "FIRST_UPDATE"]
 
 
@@ -278,6 +278,20 @@ def run_guarded_batch(config, models, strategy, jobs, rigs: dict, out_dir: Path 
         rec, traces = out
         records.append(_guarded_record(config, base, rec, traces, strategy, trajectory, trial, out_dir, traces_out))
     return records
+
+
+def run_unit(config, models, unit, rigs: dict, out_dir: Path | None = None, traces_out: dict | None = None) -> list:
+    """The trials of one unit of work (``unit`` = [(strategy, trajectory, trial)], one strategy:
+    :func:`drake_tactile.experiment.combos`): one batch (:func:`run_guarded_batch`) when
+    ``config.batch`` > 1, else one trial at a time on a rig per trajectory; records in
+    ``unit``'s order."""
+    if config.batch > 1:
+        strategies = {s for s, _, _ in unit}
+        if len(strategies) != 1:
+            raise ValueError(f"a batch runs one strategy, got {sorted(strategies)}")
+        return run_guarded_batch(config, models, unit[0][0], [(tr, k) for _, tr, k in unit], rigs, out_dir,
+                                 traces_out)
+    return [run_guarded_trial(config, models, s, tr, k, rigs, out_dir, traces_out) for s, tr, k in unit]
 
 
 def _guarded_record(config, base, rec, traces, strategy, trajectory, trial, out_dir, traces_out) -> dict:
