@@ -24,7 +24,7 @@ from pydrake.trajectories import PiecewisePolynomial
 from drake_tactile.config import ExperimentConfig, dump_config
 from drake_tactile.pid import set_pid_integral
 from drake_tactile.station import Station, make_stations
-from drake_tactile.strategies import BuildContext, Models, StrategyParts, check_strategy
+from drake_tactile.strategies import BuildContext, Models, StrategyParts, check_strategy, lane_names
 from drake_tactile.systems.composite import add_composite_controller
 from drake_tactile.trajectories import JointTrajectory
 
@@ -119,25 +119,40 @@ def build_batch_rig(strategy_name: str, configs: list, jts: list, models: Models
         raise ValueError(f"strategy {strategy_name!r} needs trained models: {', '.join(missing)}")
     builder = DiagramBuilder()
     stations = make_stations(builder, config.scene, config.sensing, len(jts))
+    batched = len(jts) > 1
     lanes = []
-    for k, (station, cfg, jt) in enumerate(zip(stations, configs, jts)):
-        first = len(builder.GetSystems())
-        lane = _add_lane(builder, station, spec, strategy_name, cfg, jt, models, log_ports)
-        if len(jts) > 1:
-            for system in builder.GetSystems()[first:]:
-                system.set_name(station.prefix + system.get_name())
-        lanes.append(lane)
+    for station, cfg, jt in zip(stations, configs, jts):
+        with lane_names(builder, station.prefix if batched else ""):
+            lanes.append(_add_plan_and_feedback(builder, station, spec, cfg, jt, models))
+    ctxs = [lane.ctx for lane in lanes]
+    parts = spec.add_batch(builder, stations, ctxs) if batched and spec.add_batch is not None else None
+    if parts is None:  # the strategy's systems lane by lane
+        parts = []
+        for station, ctx in zip(stations, ctxs):
+            with lane_names(builder, station.prefix if batched else ""):
+                parts.append(spec.add(builder, station, ctx))
+    rigs = []
+    for lane, part in zip(lanes, parts):
+        with lane_names(builder, lane.station.prefix if batched else ""):
+            rigs.append(_finish_lane(builder, lane, part, strategy_name, log_ports))
     diagram = builder.Build()
     diagram.set_name(f"{config.task}_{strategy_name}" + ("" if len(jts) == 1 else f"_x{len(jts)}"))
     simulator = Simulator(diagram)
-    for lane in lanes:
-        lane.diagram, lane.simulator = diagram, simulator
-    return BatchRig(strategy_name, diagram, simulator, lanes)
+    for rig in rigs:
+        rig.diagram, rig.simulator = diagram, simulator
+    return BatchRig(strategy_name, diagram, simulator, rigs)
 
 
-def _add_lane(builder, station, spec, strategy_name, config, jt, models, log_ports) -> Rig:
-    """One trial's systems around ``station`` (a station view): the plan, the controller, the
-    strategy's systems and the loggers."""
+@dataclass
+class _Lane:
+    station: Station
+    jt: JointTrajectory
+    composite: object
+    ctx: BuildContext
+
+
+def _add_plan_and_feedback(builder, station, spec, config, jt, models) -> _Lane:
+    """One trial's plan and feedback controller around ``station`` (a station view)."""
     dt = config.scene.time_step
     n = station.n_joints
     desired = builder.AddNamedSystem("desired", TrajectorySource(jt.traj, output_derivative_order=2))
@@ -153,12 +168,14 @@ def _add_lane(builder, station, spec, strategy_name, config, jt, models, log_por
     if config.disturbance.active():
         push = builder.AddNamedSystem("push", TrajectorySource(disturbance_trajectory(config)))
         builder.Connect(push.get_output_port(), station.GetInputPort("object.external_force"))
-
     x_desired = desired_samples(desired, dt, jt.n_steps + 10)
-    ctx = BuildContext(config, models, jt, desired.get_output_port(), x_desired)
-    parts = spec.add(builder, station, ctx)
-    builder.Connect(parts.feedforward, composite.feedforward)
+    return _Lane(station, jt, composite, BuildContext(config, models, jt, desired.get_output_port(), x_desired))
 
+
+def _finish_lane(builder, lane: _Lane, parts: StrategyParts, strategy_name, log_ports) -> Rig:
+    """The strategy's feed-forward into the lane's controller, and the lane's loggers."""
+    station, dt = lane.station, lane.ctx.config.scene.time_step
+    builder.Connect(parts.feedforward, lane.composite.feedforward)
     # Every logged signal is a state or a ground-truth latch: the loggers' publish at t_{k+1}
     # evaluates no controller output (the torque of step k+1 is computed once, at its update).
     loggers = {
@@ -176,7 +193,7 @@ def _add_lane(builder, station, spec, strategy_name, config, jt, models, log_por
         loggers[name] = LogVectorOutput(port, builder, dt)
     for name, logger in loggers.items():
         logger.set_name("log_" + name.replace(".", "_"))
-    return Rig(strategy_name, None, None, station, jt, loggers, composite, parts, x_desired)
+    return Rig(strategy_name, None, None, station, lane.jt, loggers, lane.composite, parts, lane.ctx.x_desired)
 
 
 def reset_rig(rig: Rig, config: ExperimentConfig, mass: float, seed: int, shift: float = 0.0,

@@ -51,6 +51,8 @@ Drake's payload inverse dynamics along the plan (C++).
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -63,6 +65,7 @@ from drake_tactile.tasks import TaskSpec, task_spec
 from drake_tactile.inertial import sphere_pi, theta_from_pi
 from drake_tactile.payload_regressor import PayloadRegressor
 from drake_tactile.linear_in_mass import LinearInMassModel, StackedInMassModel
+from drake_tactile.systems.batched_kalman import BatchedKalmanMassEstimator
 from drake_tactile.systems.direct_map import DirectMap
 from drake_tactile.systems.inertial_estimator import (DEFAULT_THETA_STD, InertialParameterEstimator, InertialPrior,
                                                      make_planned_inertial_feedforward)
@@ -137,6 +140,11 @@ class StrategySpec:
     cost_hint: float = 1.0
     """Roughly its test trial's time a step [ms] (``benchmarks/step_cost.py``, plant
     included); only orders the trials, longest first (:func:`drake_tactile.experiment.combos`)."""
+    add_batch: Callable | None = None
+    """For a batched rig (drake_tactile/rig.py): ``add_batch(builder, stations, ctxs)`` -> one
+    :class:`StrategyParts` per lane, with systems shared by the lanes (e.g. one filter for all
+    K), or None where it does not apply (then ``add`` runs lane by lane). Registered by
+    :func:`batched`."""
     sensitivity: Callable | None = None
     """For a feed-forward that reads the pads: ``sensitivity(models)`` -> ``f(k, x_d, s)`` ->
     (its d tau_ff / d s (n_joints x n_pads) at step k, the learned map's support there: the
@@ -156,10 +164,32 @@ def strategy(name: str, *, applies=_always, needs=(), estimates_mass=False, inte
 
     def register(add):
         REGISTRY[name] = StrategySpec(name, add, applies, tuple(needs), estimates_mass, integral,
-                                      label or name, color, linestyle, float(cost_hint), sensitivity)
+                                      label or name, color, linestyle, float(cost_hint), sensitivity=sensitivity)
         return add
 
     return register
+
+
+def batched(name: str):
+    """Registers ``add_batch(builder, stations, ctxs)`` (:attr:`StrategySpec.add_batch`) for the
+    registered strategy ``name``."""
+
+    def register(add_batch):
+        REGISTRY[name] = dataclasses.replace(REGISTRY[name], add_batch=add_batch)
+        return add_batch
+
+    return register
+
+
+@contextlib.contextmanager
+def lane_names(builder, prefix: str):
+    """Within the block, the systems added to ``builder`` get ``prefix`` before their names
+    (a batched rig's lane k: ``trial<k>/``), so K lanes' systems of one name coexist."""
+    first = len(builder.GetSystems())
+    yield
+    if prefix:
+        for system in builder.GetSystems()[first:]:
+            system.set_name(prefix + system.get_name())
 
 
 def check_strategy(name: str, task: str | None = None) -> StrategySpec:
@@ -281,15 +311,59 @@ def _add_kalman_pathway(builder, station, ctx, obs_model, observation: OutputPor
     return StrategyParts(tmap.GetOutputPort("tau"), estimate.get_output_port(0), reset, logs)
 
 
+def _add_kalman_pathways(builder, stations, ctxs, obs_model, observations):
+    """:func:`_add_kalman_pathway` for the K lanes of a batched rig with one
+    :class:`~drake_tactile.systems.batched_kalman.BatchedKalmanMassEstimator` for all K
+    (``observations``: each lane's observation port); each lane's torque map, matched filter
+    and estimate log its own. None (lane by lane instead) for the linearized filter or a
+    multi-rate one."""
+    control = ctxs[0].config.control
+    if control.estimator != "exact" or control.estimator_period_steps != 1:
+        return None
+    dt, k = ctxs[0].config.scene.time_step, control.kalman
+    kalman = builder.AddNamedSystem("kalman", BatchedKalmanMassEstimator(
+        len(stations), obs_model, time_step=dt, m0=k.m0, Q0=k.Q0, Omega=k.Omega))
+    parts = []
+    for lane, (station, ctx, observation) in enumerate(zip(stations, ctxs, observations)):
+        with lane_names(builder, station.prefix):
+            tmap = _planned_torque_map(builder, ctx)
+            x_port, obs, matched_reset, logs = _matched_observation(builder, station, ctx, observation, "kalman")
+            builder.Connect(x_port, kalman.x_ports[lane])
+            builder.Connect(obs, kalman.observation_ports[lane])
+            builder.Connect(kalman.mass_ports[lane], tmap.GetInputPort("mass"))
+            estimate = _mass_estimate(builder, kalman.mass_ports[lane], kalman.mass_variance_ports[lane])
+
+        def reset(root_context, config, lane=lane, matched_reset=matched_reset):
+            kalman.set_initial(kalman.GetMyMutableContextFromRoot(root_context), lane,
+                               MassPrior.of(config.control.kalman))
+            if matched_reset is not None:
+                matched_reset(root_context)
+
+        parts.append(StrategyParts(tmap.GetOutputPort("tau"), estimate, reset, logs))
+    return parts
+
+
 @strategy("dynamics", needs=("torque",), estimates_mass=True, label="dynamics", color="tab:blue", cost_hint=0.26)
 def add_dynamics(builder, station, ctx):
     return _add_kalman_pathway(builder, station, ctx, ctx.models.torque, station.GetOutputPort("arm.torque_measured"))
+
+
+@batched("dynamics")
+def add_dynamics_batch(builder, stations, ctxs):
+    return _add_kalman_pathways(builder, stations, ctxs, ctxs[0].models.torque,
+                                [st.GetOutputPort("arm.torque_measured") for st in stations])
 
 
 @strategy("tactile", needs=("torque", "sensor"), estimates_mass=True, label="tactile", color="tab:green",
           linestyle="--", cost_hint=0.29)
 def add_tactile(builder, station, ctx):
     return _add_kalman_pathway(builder, station, ctx, ctx.models.sensor, station.GetOutputPort("tactile.s"))
+
+
+@batched("tactile")
+def add_tactile_batch(builder, stations, ctxs):
+    return _add_kalman_pathways(builder, stations, ctxs, ctxs[0].models.sensor,
+                                [st.GetOutputPort("tactile.s") for st in stations])
 
 
 @strategy("fused", needs=("torque", "sensor"), estimates_mass=True, label="fused (torque + pads)", color="tab:cyan",
@@ -299,12 +373,26 @@ def add_fused(builder, station, ctx):
     measured torque and the pad readings, [tau; s] = [g_tau; s0] + m [h_tau; phi], each output
     weighed by its own Sigma (the map's confidence and the sensing model's noise; beyond the
     paper)."""
+    model = StackedInMassModel([ctx.models.torque, ctx.models.sensor])
+    return _add_kalman_pathway(builder, station, ctx, model, _torque_and_pads(builder, station))
+
+
+def _torque_and_pads(builder, station):
     n = station.n_joints
     stacked = builder.AddNamedSystem("torque_and_pads", Multiplexer([n, len(station.scene.pad_joints)]))
     builder.Connect(station.GetOutputPort("arm.torque_measured"), stacked.get_input_port(0))
     builder.Connect(station.GetOutputPort("tactile.s"), stacked.get_input_port(1))
-    model = StackedInMassModel([ctx.models.torque, ctx.models.sensor])
-    return _add_kalman_pathway(builder, station, ctx, model, stacked.get_output_port(0))
+    return stacked.get_output_port(0)
+
+
+@batched("fused")
+def add_fused_batch(builder, stations, ctxs):
+    observations = []
+    for station in stations:
+        with lane_names(builder, station.prefix):
+            observations.append(_torque_and_pads(builder, station))
+    return _add_kalman_pathways(builder, stations, ctxs, StackedInMassModel([ctxs[0].models.torque,
+                                                                             ctxs[0].models.sensor]), observations)
 
 
 def _direct_sensitivity(models):

@@ -20,8 +20,9 @@ REQUIRED = {"strategy", "trajectory", "trial", "mass_nmse", "ee_tracking_rmse_m"
 @pytest.mark.parametrize("task", ["ball", "dumbbell", "sliding_weight"])
 def test_quick_run_writes_metrics(task, tmp_path):
     out = tmp_path / task
-    # the ball's run on the default pool of two workers, the others in one process
-    workers = [] if task == "ball" else ["--set", "data.workers=1"]
+    # the ball's run on the default pool of two workers, two trials a strategy stepped together
+    # in one batched rig (drake_tactile/rig.py); the others in one process, a trial at a time
+    workers = ["--trials", "2"] if task == "ball" else ["--set", "data.workers=1"]
     proc = subprocess.run([sys.executable, str(REPO / "experiments" / "run_diagram.py"), "--task", task, "--quick",
                            *workers, "--out", str(out)], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -31,6 +32,7 @@ def test_quick_run_writes_metrics(task, tmp_path):
         {"fixed_mass"} if task == "ball" else set())
     assert set(strategies_for(task)) == strategies
     assert {r["strategy"] for r in metrics["trials"]} == strategies
+    assert {r["batch"] for r in metrics["trials"]} == ({2} if task == "ball" else {1})
     for r in metrics["trials"]:
         assert REQUIRED <= set(r)
         assert math.isfinite(r["ee_tracking_rmse_m"]) and r["ee_tracking_rmse_m"] >= 0
