@@ -34,8 +34,8 @@ def _log(msg: str) -> None:
 
 
 def run_combo(jobs, config: ExperimentConfig, models, out_dir: str) -> list[dict]:
-    """The trials ``jobs`` of one strategy (a batch, :func:`combos`), in whichever process
-    runs it: stepped together in one batched rig (``config.batch`` > 1), else one rig per
+    """The trials ``jobs`` of one unit of work (:func:`combos`), in whichever process runs it:
+    in batches stepped together in one batched rig (``config.batch`` > 1), else one rig per
     trajectory built for its trials; dropped after."""
     results = run_unit(config, models, jobs, {}, Path(out_dir))
     for rec in results:
@@ -53,21 +53,27 @@ def _postfix(results: list[dict]) -> str:
 
 
 def combos(jobs, batch: int = 1) -> list[list]:
-    """``jobs`` (strategy, trajectory, trial) in the pool's units of work: with ``batch`` 1,
-    grouped by (strategy, trajectory) (one rig per group); with ``batch`` K > 1, each
-    strategy's trials (in their order, so a batch holds whole trajectories where it can) cut
-    into ceil(n / K) batches of near-equal size, each at most K. The units in decreasing
-    order of their strategy's ``cost_hint`` times their trial count (longest first: on a pool
-    that hands out one unit at a time, the last to finish is a short one)."""
+    """``jobs`` (strategy, trajectory, trial) in the pool's units of work, in decreasing order
+    of their strategy's ``cost_hint`` times their trial count (longest first: on a pool that
+    hands out one unit at a time, the last to finish is a short one). With ``batch`` 1, one
+    unit per (strategy, trajectory), its trials in order (one rig serves them). With ``batch``
+    K > 1, one unit per strategy, its trials ordered trial-major ((trial 0 of every
+    trajectory), (trial 1 ...), ...), which :func:`~drake_tactile.trials.run_unit` cuts into
+    near-equal batches of at most K: the batches then repeat one tuple of trajectories, so
+    one batched rig serves them all."""
     groups: dict = {}
     for job in jobs:
         groups.setdefault(job[:2] if batch <= 1 else job[:1], []).append(job)
-    units = []
-    for group in groups.values():
-        n_units = -(-len(group) // max(batch, 1))
-        bounds = [round(i * len(group) / n_units) for i in range(n_units + 1)]
-        units += [group[a:b] for a, b in zip(bounds, bounds[1:])]
+    units = list(groups.values()) if batch <= 1 else [sorted(g, key=lambda j: (j[2], j[1])) for g in groups.values()]
     return sorted(units, key=lambda g: -REGISTRY[g[0][0]].cost_hint * len(g))
+
+
+def batches(unit, batch: int) -> list[list]:
+    """``unit`` (a list) cut into ceil(n / batch) consecutive batches of near-equal size, each
+    at most ``batch``."""
+    n_batches = -(-len(unit) // max(int(batch), 1))
+    bounds = [round(i * len(unit) / n_batches) for i in range(n_batches + 1)]
+    return [unit[a:b] for a, b in zip(bounds, bounds[1:])]
 
 
 def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: Path | None = None,
@@ -110,12 +116,13 @@ def run_experiment(config: ExperimentConfig, out_dir: Path, *, export_diagrams: 
                     for k in range(config.trials)]
             units = combos(jobs, config.batch)
             workers = min(pool.size, len(units))
+            n_batches = sum(len(batches(u, config.batch)) for u in units)
             _log(f"[3/4] {len(jobs)} test trials on {workers} worker(s)"
-                 + (f", in {len(units)} batches of up to {config.batch}" if config.batch > 1 else ""))
+                 + (f", in {n_batches} batches of up to {config.batch} trials" if config.batch > 1 else ""))
             t0 = time.perf_counter()
             bar, results = Progress(len(jobs), "trials", "trial"), []
-            # One batch (or, unbatched, one (strategy, trajectory)) at a time to whichever
-            # worker is free: each builds only the rigs of the units it runs.
+            # One strategy's batches (or, unbatched, one (strategy, trajectory)) at a time to
+            # whichever worker is free: each builds only the rigs of the units it runs.
             for part in pool.map_unordered(run_combo, units, config, models, str(out.resolve())):
                 results += part
                 bar.update(len(part), _postfix(part))

@@ -281,16 +281,21 @@ def run_guarded_batch(config, models, strategy, jobs, rigs: dict, out_dir: Path 
 
 
 def run_unit(config, models, unit, rigs: dict, out_dir: Path | None = None, traces_out: dict | None = None) -> list:
-    """The trials of one unit of work (``unit`` = [(strategy, trajectory, trial)], one strategy:
-    :func:`drake_tactile.experiment.combos`): one batch (:func:`run_guarded_batch`) when
-    ``config.batch`` > 1, else one trial at a time on a rig per trajectory; records in
+    """The trials of one unit of work (``unit`` = [(strategy, trajectory, trial)]:
+    :func:`drake_tactile.experiment.combos`): with ``config.batch`` K > 1 (one strategy) in
+    consecutive batches of at most K (:func:`drake_tactile.experiment.batches`, each
+    :func:`run_guarded_batch`, a batched rig built once per tuple of trajectories and reset
+    for each batch), else one trial at a time on a rig per (strategy, trajectory); records in
     ``unit``'s order."""
     if config.batch > 1:
+        from drake_tactile.experiment import batches
+
         strategies = {s for s, _, _ in unit}
         if len(strategies) != 1:
             raise ValueError(f"a batch runs one strategy, got {sorted(strategies)}")
-        return run_guarded_batch(config, models, unit[0][0], [(tr, k) for _, tr, k in unit], rigs, out_dir,
-                                 traces_out)
+        return [rec for part in batches(list(unit), config.batch)
+                for rec in run_guarded_batch(config, models, part[0][0], [(tr, k) for _, tr, k in part], rigs,
+                                             out_dir, traces_out)]
     return [run_guarded_trial(config, models, s, tr, k, rigs, out_dir, traces_out) for s, tr, k in unit]
 
 

@@ -15,7 +15,7 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_tactile.config import ExperimentConfig, SceneConfig
-from drake_tactile.experiment import combos
+from drake_tactile.experiment import batches, combos
 from drake_tactile.resolve import resolve
 from drake_tactile.rig import build_batch_rig, build_rig, reset_rig
 from drake_tactile.scene import COPY_SPACING_M, build_scene, build_scenes, copy_state_indices
@@ -160,13 +160,19 @@ def test_lanes_must_share_the_robot():
         build_batch_rig("pid_low_gain", [cfg], [jt, jt], Models())
 
 
-def test_units_of_work_are_near_equal_batches_of_one_strategy():
+def test_units_of_work_are_one_strategy_each_cut_into_near_equal_batches():
     jobs = [(s, tr, k) for s in ("pid_low_gain", "inertial") for tr in (0.9, 0.95, 1.0) for k in range(3)]
     jobs.append(("oracle", 1.0, 0))
     units = combos(jobs, 4)
     assert sorted(j for u in units for j in u) == sorted(jobs)
-    assert all(len({j[0] for j in u}) == 1 for u in units)
-    # 9 trials in ceil(9 / 4) = 3 batches of 3; the oracle's one trial alone
-    assert sorted(len(u) for u in units) == [1, 3, 3, 3, 3, 3, 3]
-    assert units[-1] == [("oracle", 1.0, 0)]
-    assert sorted(len(u) for u in combos(jobs[:9] + [("pid_low_gain", 1.05, 0)], 4)) == [3, 3, 4]
+    assert [u[0][0] for u in units] == ["inertial", "pid_low_gain", "oracle"]  # cost_hint x trials, longest first
+    # trial-major, so each batch holds one trial of every trajectory: 9 trials in
+    # ceil(9 / 4) = 3 batches of 3, all on the trajectories (0.9, 0.95, 1.0)
+    parts = batches(units[0], 4)
+    assert [len(b) for b in parts] == [3, 3, 3]
+    assert all([j[1] for j in b] == [0.9, 0.95, 1.0] and len({j[2] for j in b}) == 1 for b in parts)
+    assert [len(b) for b in batches(list(range(10)), 4)] == [3, 4, 3]
+    assert [len(b) for b in batches(list(range(8)), 4)] == [4, 4]
+    assert batches([7], 4) == [[7]]
+    # unbatched: one unit per (strategy, trajectory)
+    assert len(combos(jobs, 1)) == 7
