@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """How far a batched run's trials are from the same trials run one at a time.
 
-    python benchmarks/batch_equivalence.py results/ball_k1 results/ball_k4 [--label ball] [--markdown]
+    python benchmarks/batch_equivalence.py results/ball_k1 results/ball_k4 [--label ball] [--summary]
 
 Both folders are results of ``experiments/run_diagram.py`` with the same config but
 ``batch`` (``--batch 1`` for the first). Trials are matched by (strategy, trajectory, trial).
@@ -81,12 +81,27 @@ def main() -> None:
     p.add_argument("a", type=Path, help="the run at batch 1")
     p.add_argument("b", type=Path, help="the same run batched")
     p.add_argument("--label", default="", help="a name for the table's rows (e.g. the task)")
+    p.add_argument("--summary", action="store_true",
+                   help="one row a strategy: its worst relative difference over the metrics, which metric, and "
+                        "the largest difference over the trials' spread of the same metric")
     args = p.parse_args()
     for d in (args.a, args.b):
         if not (d / "metrics.json").is_file():
             print(f"error: {d}: no metrics.json", file=sys.stderr)
             raise SystemExit(2)
     out = compare(args.a, args.b)
+    if args.summary:
+        print(f"| {args.label or 'run'} | strategy | worst relative difference (metric) | largest difference / spread |")
+        print("| --- | --- | --- | --- |")
+        for s, row in out["strategies"].items():
+            worst = max(METRICS, key=lambda m: row["metrics"][m])
+            ratios = [row["metrics"][m] / row["spread"][m] for m in METRICS if row["spread"][m] > 1e-12]
+            print(f"| {args.label} | {s} | {row['metrics'][worst]:.1e} ({HEADS[worst]}) | "
+                  f"{max(ratios):.1e} |" if ratios else f"| {args.label} | {s} | {row['metrics'][worst]:.1e} "
+                  f"({HEADS[worst]}) | (no spread: one seed's figure) |")
+        print(f"claims: {len(out['claims'])} compared, {len(out['claims_changed'])} verdicts changed "
+              f"{sorted(out['claims_changed']) if out['claims_changed'] else ''}")
+        return
     print(f"{args.a} (batch 1) against {args.b} (batch {out['batch_b']}): worst relative difference over the "
           f"trials; in brackets the trials' own spread at batch 1 (sd / mean)")
     head = ["strategy"] + [HEADS[m] for m in METRICS] + [f"trace {t}" for t in TRACES]
