@@ -129,12 +129,16 @@ class Station:
         ``object.mass`` / ``object.shift`` (the scene's floor and split,
         :func:`~drake_tactile.scene.set_object_context`); returns the mass set."""
         m = set_object_context(self.scene, self.plant_context(root_context), mass, shift)
+        self._set_truth(root_context, m, shift)
+        return m
+
+    def _set_truth(self, root_context: Context, mass: float, shift: float) -> None:
+        """The ground-truth ports ``object.mass`` / ``object.shift`` to what the plant holds."""
         self.mass_source.get_mutable_source_value(
-            self.mass_source.GetMyMutableContextFromRoot(root_context)).SetAtIndex(0, m)
+            self.mass_source.GetMyMutableContextFromRoot(root_context)).SetAtIndex(0, mass)
         if shift != 0.0 or self.scene.distribution is not None:
             self.shift_source.get_mutable_source_value(
                 self.shift_source.GetMyMutableContextFromRoot(root_context)).SetAtIndex(0, float(shift))
-        return m
 
     @functools.cached_property
     def _inertia_groups(self) -> dict:
@@ -177,11 +181,7 @@ def set_object_contexts(stations: list, root_context: Context, masses, shifts) -
     out = set_objects_context([st.scene for st in stations], plant_context, masses, shifts,
                               [st._inertia_groups for st in stations])
     for station, total, shift in zip(stations, out, shifts):
-        station.mass_source.get_mutable_source_value(
-            station.mass_source.GetMyMutableContextFromRoot(root_context)).SetAtIndex(0, total)
-        if shift != 0.0 or station.scene.distribution is not None:
-            station.shift_source.get_mutable_source_value(
-                station.shift_source.GetMyMutableContextFromRoot(root_context)).SetAtIndex(0, float(shift))
+        station._set_truth(root_context, total, shift)
     return out
 
 

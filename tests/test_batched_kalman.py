@@ -10,19 +10,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_tactile.linear_in_mass import LinearInMassModel
-from drake_tactile.lwpr import LWPR
 from drake_tactile.systems.batched_kalman import BatchedKalmanMassEstimator, lwpr_kalman_update_lanes
 from drake_tactile.systems.kalman import KalmanMassEstimator, MassPrior, lwpr_kalman_update
+from test_kalman_fused import _fit  # the same small LWPR fits
 
 M1, M2, DT = 0.005, 0.03, 1e-3
-
-
-def _fit(n_in, n_out, offset, seed):
-    rng = np.random.default_rng(seed)
-    X = rng.uniform(-1.0, 1.0, size=(1500, n_in))
-    W = rng.normal(size=(n_in, n_out))
-    Y = np.sin(X @ W) + offset + 0.01 * rng.normal(size=(1500, n_out))
-    return LWPR(init_D=2.0, n_epochs=2, random_state=seed).fit(X, Y)
 
 
 @pytest.fixture(scope="module")

@@ -27,7 +27,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_tactile.config import DEFAULT_PRIOR_MASS, KalmanConfig
 from drake_tactile.lwpr._packed import predict_batch_packed
-from drake_tactile.systems.kalman import KalmanMassEstimator, MassPrior
+from drake_tactile.systems.kalman import KalmanMassEstimator, MassPrior, predicted_kalman_update
 
 
 @njit(cache=True)
@@ -48,39 +48,14 @@ def lwpr_kalman_update_lanes(p1, p2, X, Y, m, Q, Omega, m1, m2, noise_var, m_flo
         for i in range(n):
             status[i] = 1
         return False
-    d = m2 - m1
-    g, h, w, r = np.empty(n_out), np.empty(n_out), np.empty(n_out), np.empty(n_out)
+    work = np.empty((4, n_out))
     for i in range(n):
-        status[i] = 1
-        lam = (m[i] - m1) / (m2 - m1)
-        ok = True
-        for j in range(n_out):
-            h[j] = (Y2[i, j] - Y1[i, j]) / d
-            g[j] = Y1[i, j] - m1 * h[j]
-            a = (1.0 - lam) * C1[i, j]
-            b = lam * C2[i, j]
-            v = a * a + b * b + noise_var[j]
-            if not v > 0.0:
-                ok = False
-                break
-            w[j] = h[j] / v
-            r[j] = Y[i, j] - g[j]
-        if not ok:
-            continue
-        P = Q[i] + Omega
-        info = 1.0 / P + np.dot(w, h)
-        m_next = (np.dot(w, r) + m[i] / P) / info
-        Q_next = 1.0 / info
-        if not (math.isfinite(m_next) and math.isfinite(Q_next)):
-            continue
-        for j in range(n_out):
-            if not (math.isfinite(Y[i, j]) and math.isfinite(g[j]) and math.isfinite(h[j])):
-                ok = False
-        if not ok:
-            continue
-        m_out[i] = max(m_next, m_floor)
-        Q_out[i] = Q_next
-        status[i] = 0
+        ok, m_next, Q_next = predicted_kalman_update(Y1[i], C1[i], Y2[i], C2[i], Y[i], m[i], Q[i], Omega, m1, m2,
+                                                     noise_var, work)
+        status[i] = 0 if ok else 1
+        if ok:
+            m_out[i] = max(m_next, m_floor)
+            Q_out[i] = Q_next
     return True
 
 

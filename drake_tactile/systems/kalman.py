@@ -140,32 +140,49 @@ def lwpr_kalman_update_window(p1, p2, X, Y, m, Q, Omega, m1, m2, noise_var, m_fl
         return 0, m, Q
     if predict_batch_packed(p2[0], p2[1], p2[2], p2[3], p2[4], p2[5], p2[6], p2[7], X, True, Y2, C2) >= 0:
         return 0, m, Q
-    d = m2 - m1
-    g, h, w, r = np.empty(n_out), np.empty(n_out), np.empty(n_out), np.empty(n_out)
+    work = np.empty((4, n_out))
     for i in range(n):
-        lam = (m - m1) / (m2 - m1)
-        for j in range(n_out):
-            h[j] = (Y2[i, j] - Y1[i, j]) / d
-            g[j] = Y1[i, j] - m1 * h[j]
-            a = (1.0 - lam) * C1[i, j]
-            b = lam * C2[i, j]
-            v = a * a + b * b + noise_var[j]
-            if not v > 0.0:
-                return i, m, Q
-            w[j] = h[j] / v
-            r[j] = Y[i, j] - g[j]
-        P = Q + Omega
-        info = 1.0 / P + np.dot(w, h)
-        m_next = (np.dot(w, r) + m / P) / info
-        Q_next = 1.0 / info
-        if not (math.isfinite(m_next) and math.isfinite(Q_next)):
+        ok, m_next, Q_next = predicted_kalman_update(Y1[i], C1[i], Y2[i], C2[i], Y[i], m, Q, Omega, m1, m2, noise_var,
+                                                     work)
+        if not ok:
             return i, m, Q
-        for j in range(n_out):
-            if not (math.isfinite(Y[i, j]) and math.isfinite(g[j]) and math.isfinite(h[j])):
-                return i, m, Q
         m = max(m_next, m_floor)
         Q = Q_next
     return n, m, Q
+
+
+@njit(cache=True)
+def predicted_kalman_update(y1, c1, y2, c2, y, m, Q, Omega, m1, m2, noise_var, work):
+    """One update of eqs. 10-11 from the two LWPRs' predictions y1, y2 and confidences c1, c2
+    at the sample (trained at m1, m2) and the observation y: g, h and Sigma at m
+    (``LinearInMassModel.variance_from_conf``), then :func:`kalman_mass_update`, with
+    :func:`lwpr_kalman_update`'s operations. ``work`` (4, n_out). Returns (ok, m_next,
+    Q_next): ok False (numbers unspecified) where some Sigma is not > 0, or the result or an
+    input is not finite."""
+    n_out = y.shape[0]
+    g, h, w, r = work[0], work[1], work[2], work[3]
+    d = m2 - m1
+    lam = (m - m1) / (m2 - m1)
+    for j in range(n_out):
+        h[j] = (y2[j] - y1[j]) / d
+        g[j] = y1[j] - m1 * h[j]
+        a = (1.0 - lam) * c1[j]
+        b = lam * c2[j]
+        v = a * a + b * b + noise_var[j]
+        if not v > 0.0:
+            return False, 0.0, 0.0
+        w[j] = h[j] / v
+        r[j] = y[j] - g[j]
+    P = Q + Omega
+    info = 1.0 / P + np.dot(w, h)
+    m_next = (np.dot(w, r) + m / P) / info
+    Q_next = 1.0 / info
+    if not (math.isfinite(m_next) and math.isfinite(Q_next)):
+        return False, 0.0, 0.0
+    for j in range(n_out):
+        if not (math.isfinite(y[j]) and math.isfinite(g[j]) and math.isfinite(h[j])):
+            return False, 0.0, 0.0
+    return True, m_next, Q_next
 
 
 @dataclass(frozen=True)
