@@ -276,6 +276,12 @@ class StackedInMassModel(_LinearInMass):
         """None: the Kalman filter takes the general path (one model's compiled update does not apply)."""
         return None
 
+    def lwpr_pairs(self):
+        """Each part's :meth:`LinearInMassModel.lwpr_pair`, or None unless every part has one
+        (the batched filter's compiled path, systems/batched_kalman.py)."""
+        pairs = [p.lwpr_pair() if hasattr(p, "lwpr_pair") else None for p in self.parts]
+        return None if any(p is None for p in pairs) else pairs
+
     def components(self, x):
         """(g, h, c1, c2) at x, each the parts' concatenated."""
         return tuple(np.concatenate(a) for a in zip(*(p.components(x) for p in self.parts)))

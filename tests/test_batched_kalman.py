@@ -9,7 +9,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from drake_tactile.linear_in_mass import LinearInMassModel
+from drake_tactile.linear_in_mass import LinearInMassModel, StackedInMassModel
 from drake_tactile.systems.batched_kalman import BatchedKalmanMassEstimator, lwpr_kalman_update_lanes
 from drake_tactile.systems.kalman import KalmanMassEstimator, MassPrior, lwpr_kalman_update
 from test_kalman_fused import _fit  # the same small LWPR fits
@@ -45,7 +45,26 @@ def test_the_lanes_update_is_each_lanes_single_update(model):
     assert list(status) == [1] * K
 
 
-def _run(model, xs, ys, steps, batched, priors):
+@pytest.fixture(scope="module")
+def stacked(model):
+    pads = LinearInMassModel(_fit(4, 2, 0.1, 3), _fit(4, 2, 0.4, 4), M1, M2, noise_var=np.array([5e-5, 1e-4]))
+    return StackedInMassModel([model, pads])
+
+
+def test_a_stacked_model_takes_the_compiled_lanes_and_matches_k_single_filters(stacked):
+    """fused's stacked model: the single filter's general (Python) path per lane against the
+    batched filter's compiled one, bit for bit."""
+    rng = np.random.default_rng(11)
+    xs = list(rng.uniform(-0.8, 0.8, size=(3, 4)))
+    ys = list(rng.normal(0.3, 0.1, size=(3, 5)))
+    priors = [MassPrior(0.012 + 0.005 * k, 2e-4) for k in range(3)]
+    est = BatchedKalmanMassEstimator(3, stacked, time_step=DT)
+    est._X[:] = np.array(xs)
+    assert est._parts is not None and est._predict_parts()  # the compiled path applies
+    assert _run(stacked, xs, ys, 30, True, priors, n_obs=5) == _run(stacked, xs, ys, 30, False, priors, n_obs=5)
+
+
+def _run(model, xs, ys, steps, batched, priors, n_obs=3):
     builder = DiagramBuilder()
     K = len(xs)
     if batched:
@@ -53,7 +72,7 @@ def _run(model, xs, ys, steps, batched, priors):
         x_ports, y_ports = est.x_ports, est.observation_ports
         outs = list(zip(est.mass_ports, est.mass_variance_ports))
     else:
-        ests = [builder.AddSystem(KalmanMassEstimator(3, time_step=DT, m0=0.01, Q0=1e-4, Omega=1e-8,
+        ests = [builder.AddSystem(KalmanMassEstimator(n_obs, time_step=DT, m0=0.01, Q0=1e-4, Omega=1e-8,
                                                       observation_model=model)) for _ in range(K)]
         x_ports, y_ports = [e.x_port for e in ests], [e.observation_port for e in ests]
         outs = [(e.mass_port, e.mass_variance_port) for e in ests]

@@ -35,10 +35,7 @@ def lwpr_kalman_update_lanes(p1, p2, X, Y, m, Q, Omega, m1, m2, noise_var, m_flo
     """One update of K independent filters (lane i: sample X[i], Y[i], estimate m[i], Q[i])
     with the observation model of two LWPRs: the K samples predicted at once
     (``predict_batch_packed``, per sample the numbers of ``predict_one_packed_into`` bit for
-    bit), then each lane's update with :func:`~drake_tactile.systems.kalman.lwpr_kalman_update`'s
-    operations, its estimate clipped from below at ``m_floor`` (-inf: no clip), into
-    ``m_out[i]``, ``Q_out[i]``. ``status[i]``: 0 taken, 1 not (a non-finite input or result,
-    Sigma <= 0: the caller's general path). Returns False if the prediction failed (every
+    bit), then :func:`kalman_update_lanes`. Returns False if the prediction failed (every
     lane's status then 1)."""
     n, n_out = Y.shape
     Y1, C1 = np.empty((n, n_out)), np.empty((n, n_out))
@@ -48,6 +45,37 @@ def lwpr_kalman_update_lanes(p1, p2, X, Y, m, Q, Omega, m1, m2, noise_var, m_flo
         for i in range(n):
             status[i] = 1
         return False
+    kalman_update_lanes(Y1, C1, Y2, C2, Y, m, Q, Omega, m1, m2, noise_var, m_floor, m_out, Q_out, status)
+    return True
+
+
+@njit(cache=True)
+def predict_pair_into(p1, p2, X, Y1, C1, Y2, C2) -> bool:
+    """Both LWPRs' predictions and confidences at the rows of X into Y1, C1 and Y2, C2 (one
+    stacked model's part: column slices of the stacked arrays). False if X holds a NaN or
+    infinity (nothing predicted)."""
+    n, n_out = X.shape[0], Y1.shape[1]
+    a1, b1 = np.empty((n, n_out)), np.empty((n, n_out))
+    a2, b2 = np.empty((n, n_out)), np.empty((n, n_out))
+    if predict_batch_packed(p1[0], p1[1], p1[2], p1[3], p1[4], p1[5], p1[6], p1[7], X, True, a1, b1) >= 0 or \
+            predict_batch_packed(p2[0], p2[1], p2[2], p2[3], p2[4], p2[5], p2[6], p2[7], X, True, a2, b2) >= 0:
+        return False
+    Y1[:, :] = a1
+    C1[:, :] = b1
+    Y2[:, :] = a2
+    C2[:, :] = b2
+    return True
+
+
+@njit(cache=True)
+def kalman_update_lanes(Y1, C1, Y2, C2, Y, m, Q, Omega, m1, m2, noise_var, m_floor, m_out, Q_out, status):
+    """Each lane i's update from its predictions Y1[i], C1[i], Y2[i], C2[i] (the two labelled
+    masses' regressors at its sample) and its observation Y[i], with
+    :func:`~drake_tactile.systems.kalman.predicted_kalman_update` (the single filter's
+    operations), its estimate clipped from below at ``m_floor`` (-inf: no clip), into
+    ``m_out[i]``, ``Q_out[i]``. ``status[i]``: 0 taken, 1 not (a non-finite input or result,
+    Sigma <= 0: the caller's general path)."""
+    n, n_out = Y.shape
     work = np.empty((4, n_out))
     for i in range(n):
         ok, m_next, Q_next = predicted_kalman_update(Y1[i], C1[i], Y2[i], C2[i], Y[i], m[i], Q[i], Omega, m1, m2,
@@ -56,7 +84,6 @@ def lwpr_kalman_update_lanes(p1, p2, X, Y, m, Q, Omega, m1, m2, noise_var, m_flo
         if ok:
             m_out[i] = max(m_next, m_floor)
             Q_out[i] = Q_next
-    return True
 
 
 class BatchedKalmanMassEstimator(LeafSystem):
@@ -99,6 +126,32 @@ class BatchedKalmanMassEstimator(LeafSystem):
         self._Y = np.empty((lanes, n_obs))
         self._m_out, self._Q_out = np.empty(lanes), np.empty(lanes)
         self._status = np.empty(lanes, dtype=np.int64)
+        # A stacked model (fused: the torque and the pads' models) whose parts are each an LWPR
+        # pair: the parts predicted in batches into column blocks of the stacked predictions.
+        self._parts = None
+        pairs = observation_model.lwpr_pairs() if hasattr(observation_model, "lwpr_pairs") else None
+        if pairs is not None:
+            self._parts = []
+            start = 0
+            for part in observation_model.parts:
+                self._parts.append((part, slice(start, start + int(part.n_out))))
+                start += int(part.n_out)
+            self._P = np.empty((4, lanes, n_obs))
+            self._noise_var = np.ascontiguousarray(observation_model.noise_var, dtype=float)
+
+    def _predict_parts(self) -> bool:
+        """The stacked model's predictions at the K samples into ``self._P`` (Y1, C1, Y2, C2);
+        False if some part has no LWPR pair or a sample is not finite."""
+        for part, cols in self._parts:
+            pair = part.lwpr_pair()
+            if pair is None:
+                return False
+            p1, p2, _, _ = pair
+            Y1, C1, Y2, C2 = (np.empty((self.lanes, cols.stop - cols.start)) for _ in range(4))
+            if not predict_pair_into(p1, p2, self._X, Y1, C1, Y2, C2):
+                return False
+            self._P[0][:, cols], self._P[1][:, cols], self._P[2][:, cols], self._P[3][:, cols] = Y1, C1, Y2, C2
+        return True
 
     def set_initial(self, context, lane: int, prior: MassPrior) -> None:
         """Lane ``lane``'s [m, Q] in a context (this system's) to ``prior`` (a new trial's)."""
@@ -119,6 +172,10 @@ class BatchedKalmanMassEstimator(LeafSystem):
             p1, p2, m1, m2 = self._single._pair()
             lwpr_kalman_update_lanes(p1, p2, self._X, self._Y, m, Q, self._Omega, m1, m2, self._single._noise_var,
                                      self._m_floor, self._m_out, self._Q_out, status)
+        elif self._parts is not None and self._predict_parts():
+            kalman_update_lanes(self._P[0], self._P[1], self._P[2], self._P[3], self._Y, m, Q, self._Omega,
+                                self._model.m1, self._model.m2, self._noise_var, self._m_floor, self._m_out,
+                                self._Q_out, status)
         t = context.get_time()
         for k in range(self.lanes):
             if status[k] == 0:
