@@ -23,8 +23,8 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from drake_tactile.config import ExperimentConfig, dump_config
 from drake_tactile.pid import set_pid_integral
-from drake_tactile.station import Station, make_stations
-from drake_tactile.strategies import BuildContext, Models, StrategyParts, check_strategy, lane_names
+from drake_tactile.station import Station, lane_names, make_stations
+from drake_tactile.strategies import BuildContext, Models, StrategyParts, check_strategy
 from drake_tactile.systems.composite import add_composite_controller
 from drake_tactile.trajectories import JointTrajectory
 
@@ -86,9 +86,6 @@ class BatchRig:
     diagram: object
     simulator: Simulator
     lanes: list
-
-    def __len__(self) -> int:
-        return len(self.lanes)
 
 
 def build_rig(strategy_name: str, config: ExperimentConfig, jt: JointTrajectory, models: Models,

@@ -185,7 +185,7 @@ def build_scenes(builder: DiagramBuilder, config: SceneConfig | None = None, cop
     0's names are the single scene's), its base :data:`COPY_SPACING_M` k along world x, and
     collisions between copies are filtered out. Returns one :class:`Scene` per copy, all
     sharing the plant; copy 0's state indices are those of a single scene (checked), so a
-    copy's state, gathered in copy 0's order (:func:`copy_state_selector`), has the single
+    copy's state, gathered in copy 0's order (:func:`copy_state_indices`), has the single
     scene's layout."""
     config = config or SceneConfig()
     copies = int(copies)
@@ -300,9 +300,7 @@ def _check_copy_layout(scenes: list[Scene]) -> None:
     nq, nv = plant.num_positions() // len(scenes), plant.num_velocities() // len(scenes)
     if nq * len(scenes) != plant.num_positions() or nv * len(scenes) != plant.num_velocities():
         raise RuntimeError("the copies of a batched scene do not have equal state sizes")
-    q0 = sorted(i for j in _joints_of(scenes[0]) for i in range(j.position_start(), j.position_start() + j.num_positions()))
-    v0 = sorted(i for j in _joints_of(scenes[0]) for i in range(j.velocity_start(), j.velocity_start() + j.num_velocities()))
-    if q0 != list(range(nq)) or v0 != list(range(nv)):
+    if sorted(_range_q(scenes[0])) != list(range(nq)) or sorted(_range_v(scenes[0])) != list(range(nv)):
         raise RuntimeError("copy 0 of a batched plant does not occupy the plant's first state indices")
 
 

@@ -45,6 +45,7 @@ steps: Drake lets no event change a parameter).
 
 from __future__ import annotations
 
+import contextlib
 import functools
 from dataclasses import dataclass
 
@@ -185,6 +186,17 @@ def set_object_contexts(stations: list, root_context: Context, masses, shifts) -
     return out
 
 
+@contextlib.contextmanager
+def lane_names(builder, prefix: str):
+    """Within the block, the systems added to ``builder`` get ``prefix`` before their names
+    (a batched rig's lane k: ``trial<k>/``), so K lanes' systems of one name coexist."""
+    first = len(builder.GetSystems())
+    yield
+    if prefix:
+        for system in builder.GetSystems()[first:]:
+            system.set_name(prefix + system.get_name())
+
+
 def make_station(builder: DiagramBuilder, scene_config: SceneConfig | None = None,
                  sensing_config: SensingConfig | None = None, name: str = "station") -> Station:
     """Builds the station (module docstring) and adds it to ``builder``."""
@@ -207,29 +219,27 @@ def make_stations(builder: DiagramBuilder, scene_config: SceneConfig | None = No
     parts = []
     for k, scene in enumerate(scenes):
         prefix = "" if copies == 1 else f"trial{k}/"
-        first = len(inner.GetSystems())
-        actuation = inner.AddNamedSystem("actuation", PassThrough(n))
-        inner.Connect(actuation.get_output_port(), plant.get_actuation_input_port(scene.arm))
-        pads = inner.AddNamedSystem("pad_positions", pad_selector(
-            plant.get_state_output_port(scene.gripper).size(), scene.pad_state_indices()))
-        inner.Connect(plant.get_state_output_port(scene.gripper), pads.get_input_port())
-        blocks = add_sensing(
-            inner, params, time_step=scene_config.time_step, n_joints=n,
-            arm_state=plant.get_state_output_port(scene.arm),
-            arm_acceleration=plant.get_generalized_acceleration_output_port(scene.arm),
-            applied_torque=actuation.get_output_port(), pad_positions=pads.get_output_port(),
-            pad_rest=scene.pad_rest)
-        mass_source = inner.AddNamedSystem("true_mass", ConstantVectorSource([scene_config.initial_mass]))
-        shift_source = inner.AddNamedSystem("true_shift", ConstantVectorSource([0.0]))
-        if copies == 1:
-            state = plant.get_state_output_port()
-        else:
-            select = inner.AddNamedSystem("copy_state", pad_selector(
-                plant.num_multibody_states(), copy_state_indices(scene, scenes[0])))
-            inner.Connect(plant.get_state_output_port(), select.get_input_port())
-            state = select.get_output_port()
-        for system in inner.GetSystems()[first:]:
-            system.set_name(prefix + system.get_name())
+        with lane_names(inner, prefix):
+            actuation = inner.AddNamedSystem("actuation", PassThrough(n))
+            inner.Connect(actuation.get_output_port(), plant.get_actuation_input_port(scene.arm))
+            pads = inner.AddNamedSystem("pad_positions", pad_selector(
+                plant.get_state_output_port(scene.gripper).size(), scene.pad_state_indices()))
+            inner.Connect(plant.get_state_output_port(scene.gripper), pads.get_input_port())
+            blocks = add_sensing(
+                inner, params, time_step=scene_config.time_step, n_joints=n,
+                arm_state=plant.get_state_output_port(scene.arm),
+                arm_acceleration=plant.get_generalized_acceleration_output_port(scene.arm),
+                applied_torque=actuation.get_output_port(), pad_positions=pads.get_output_port(),
+                pad_rest=scene.pad_rest)
+            mass_source = inner.AddNamedSystem("true_mass", ConstantVectorSource([scene_config.initial_mass]))
+            shift_source = inner.AddNamedSystem("true_shift", ConstantVectorSource([0.0]))
+            if copies == 1:
+                state = plant.get_state_output_port()
+            else:
+                select = inner.AddNamedSystem("copy_state", pad_selector(
+                    plant.num_multibody_states(), copy_state_indices(scene, scenes[0])))
+                inner.Connect(plant.get_state_output_port(), select.get_input_port())
+                state = select.get_output_port()
 
         inner.ExportInput(actuation.get_input_port(), prefix + "arm.actuation")
         inner.ExportInput(push.force_ports[k], prefix + "object.external_force")
@@ -251,4 +261,5 @@ def make_stations(builder: DiagramBuilder, scene_config: SceneConfig | None = No
 SHARED_OUTPUTS = ("query_object",)
 """Outputs of a batched station that all copies share (no ``trial<k>/`` prefix)."""
 
-__all__ = ["INPUTS", "OUTPUTS", "SHARED_OUTPUTS", "Station", "make_station", "make_stations", "set_object_contexts"]
+__all__ = ["INPUTS", "OUTPUTS", "SHARED_OUTPUTS", "Station", "lane_names", "make_station", "make_stations",
+           "set_object_contexts"]

@@ -51,7 +51,6 @@ Drake's payload inverse dynamics along the plan (C++).
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 from dataclasses import dataclass, field
 from typing import Callable
@@ -61,6 +60,7 @@ from pydrake.systems.framework import OutputPort
 from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
 
 from drake_tactile.config import ExperimentConfig
+from drake_tactile.station import lane_names
 from drake_tactile.tasks import TaskSpec, task_spec
 from drake_tactile.inertial import sphere_pi, theta_from_pi
 from drake_tactile.payload_regressor import PayloadRegressor
@@ -181,17 +181,6 @@ def batched(name: str):
     return register
 
 
-@contextlib.contextmanager
-def lane_names(builder, prefix: str):
-    """Within the block, the systems added to ``builder`` get ``prefix`` before their names
-    (a batched rig's lane k: ``trial<k>/``), so K lanes' systems of one name coexist."""
-    first = len(builder.GetSystems())
-    yield
-    if prefix:
-        for system in builder.GetSystems()[first:]:
-            system.set_name(prefix + system.get_name())
-
-
 def check_strategy(name: str, task: str | None = None) -> StrategySpec:
     """The spec of ``name``; unknown names, and strategies that do not apply to ``task``,
     are a ``ValueError`` saying why."""
@@ -299,16 +288,14 @@ def _add_kalman_pathway(builder, station, ctx, obs_model, observation: OutputPor
     else:
         raise ValueError(f"unknown control.estimator {control.estimator!r}; valid: exact, linearized")
     builder.Connect(kalman.GetOutputPort("mass"), tmap.GetInputPort("mass"))
-    estimate = builder.AddNamedSystem("mass_estimate", Multiplexer([1, 1]))
-    builder.Connect(kalman.GetOutputPort("mass"), estimate.get_input_port(0))
-    builder.Connect(kalman.GetOutputPort("mass_variance"), estimate.get_input_port(1))
+    estimate = _mass_estimate(builder, kalman.GetOutputPort("mass"), kalman.GetOutputPort("mass_variance"))
 
     def reset(root_context, config):
         kalman.set_initial(kalman.GetMyMutableContextFromRoot(root_context), MassPrior.of(config.control.kalman))
         if matched_reset is not None:
             matched_reset(root_context)
 
-    return StrategyParts(tmap.GetOutputPort("tau"), estimate.get_output_port(0), reset, logs)
+    return StrategyParts(tmap.GetOutputPort("tau"), estimate, reset, logs)
 
 
 def _add_kalman_pathways(builder, stations, ctxs, obs_model, observations):

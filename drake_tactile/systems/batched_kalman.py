@@ -40,8 +40,7 @@ def lwpr_kalman_update_lanes(p1, p2, X, Y, m, Q, Omega, m1, m2, noise_var, m_flo
     n, n_out = Y.shape
     Y1, C1 = np.empty((n, n_out)), np.empty((n, n_out))
     Y2, C2 = np.empty((n, n_out)), np.empty((n, n_out))
-    if predict_batch_packed(p1[0], p1[1], p1[2], p1[3], p1[4], p1[5], p1[6], p1[7], X, True, Y1, C1) >= 0 or \
-            predict_batch_packed(p2[0], p2[1], p2[2], p2[3], p2[4], p2[5], p2[6], p2[7], X, True, Y2, C2) >= 0:
+    if not predict_pair_into(p1, p2, X, Y1, C1, Y2, C2):
         for i in range(n):
             status[i] = 1
         return False
@@ -51,9 +50,9 @@ def lwpr_kalman_update_lanes(p1, p2, X, Y, m, Q, Omega, m1, m2, noise_var, m_flo
 
 @njit(cache=True)
 def predict_pair_into(p1, p2, X, Y1, C1, Y2, C2) -> bool:
-    """Both LWPRs' predictions and confidences at the rows of X into Y1, C1 and Y2, C2 (one
-    stacked model's part: column slices of the stacked arrays). False if X holds a NaN or
-    infinity (nothing predicted)."""
+    """Both LWPRs' predictions and confidences at the rows of X into Y1, C1 and Y2, C2 (which
+    may be views, e.g. one stacked model's part's column block of the stacked arrays). False
+    if X holds a NaN or infinity (nothing predicted)."""
     n, n_out = X.shape[0], Y1.shape[1]
     a1, b1 = np.empty((n, n_out)), np.empty((n, n_out))
     a2, b2 = np.empty((n, n_out)), np.empty((n, n_out))
@@ -147,10 +146,8 @@ class BatchedKalmanMassEstimator(LeafSystem):
             if pair is None:
                 return False
             p1, p2, _, _ = pair
-            Y1, C1, Y2, C2 = (np.empty((self.lanes, cols.stop - cols.start)) for _ in range(4))
-            if not predict_pair_into(p1, p2, self._X, Y1, C1, Y2, C2):
+            if not predict_pair_into(p1, p2, self._X, *(P[:, cols] for P in self._P)):
                 return False
-            self._P[0][:, cols], self._P[1][:, cols], self._P[2][:, cols], self._P[3][:, cols] = Y1, C1, Y2, C2
         return True
 
     def set_initial(self, context, lane: int, prior: MassPrior) -> None:
